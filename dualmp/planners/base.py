@@ -1,0 +1,130 @@
+"""The Planner protocol, the Rollout record and the shared closed loop.
+
+Every planner (S1, S2 or Dual) returns a Rollout.  Feedback planners (CBF,
+MPC, the neural policy) implement a per-step `Controller`; `run_closed_loop`
+executes it under the true dynamics so that all of them stop, time out and
+report status the same way.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Protocol
+
+import numpy as np
+
+from ..dynamics import step_np
+from ..geometry import in_bounds, path_clearance
+from ..scenario import Scenario
+
+STATUSES = ("reached", "collided", "timeout", "stalled", "infeasible", "error")
+
+
+@dataclass
+class Rollout:
+    """An executed trajectory and how it ended."""
+
+    states: np.ndarray  # (T+1, 2)
+    controls: np.ndarray  # (T, 2)
+    status: str
+    solver: str
+    wall_time_s: float = 0.0
+    stats: dict = field(default_factory=dict)
+    error: str = ""
+    source: str = "S2"  # "S1" or "S2": which system produced the trajectory
+    confidence: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"unknown rollout status {self.status!r}")
+        self.states = np.asarray(self.states, dtype=float).reshape(-1, 2)
+        self.controls = np.asarray(self.controls, dtype=float).reshape(-1, 2)
+
+    @property
+    def steps(self) -> int:
+        return len(self.controls)
+
+
+class Planner(Protocol):
+    name: str
+
+    def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
+        ...
+
+
+class Controller(Protocol):
+    """A feedback law queried once per step by the closed loop."""
+
+    def reset(self, scenario: Scenario, warm_start: np.ndarray | None = None) -> None:
+        ...
+
+    def control(self, state: np.ndarray, t: int) -> np.ndarray:
+        """The control to apply at step t; may raise InfeasibleStep."""
+        ...
+
+
+class InfeasibleStep(RuntimeError):
+    """The controller found no admissible control at this state."""
+
+
+@dataclass
+class LoopSettings:
+    stall_window: int = 160  # steps (12 s) ...
+    stall_distance: float = 0.15  # ... within which the robot must move this far
+    check_collisions: bool = True
+
+
+def run_closed_loop(
+    controller: Controller,
+    scenario: Scenario,
+    budget_s: float,
+    solver: str,
+    warm_start: np.ndarray | None = None,
+    settings: LoopSettings | None = None,
+) -> Rollout:
+    """Execute `controller` under the true dynamics until goal, collision, stall,
+    horizon or wall-clock budget; never raises for a controller failure."""
+    st = settings or LoopSettings()
+    t0 = time.perf_counter()
+    xs = [scenario.start.copy()]
+    us: list[np.ndarray] = []
+    status, err = "timeout", f"horizon of {scenario.horizon} steps exhausted"
+    coef, rects, r = scenario.coef, scenario.obstacles, scenario.body_radius
+    try:
+        controller.reset(scenario, warm_start)
+        x = xs[0]
+        for t in range(scenario.horizon):
+            if np.linalg.norm(x - scenario.goal) <= scenario.goal_tol:
+                status, err = "reached", ""
+                break
+            if time.perf_counter() - t0 > budget_s:
+                status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded at step {t}"
+                break
+            u = np.clip(np.asarray(controller.control(x, t), dtype=float).reshape(2), -scenario.u_max, scenario.u_max)
+            if not np.all(np.isfinite(u)):
+                raise InfeasibleStep(f"non-finite control at step {t}")
+            xn = step_np(x, u, coef, scenario.dt, scenario.u_max)
+            us.append(u)
+            xs.append(xn)
+            if st.check_collisions:
+                seg = np.stack([x, xn])
+                if path_clearance(seg, rects).min(initial=np.inf) < r or not in_bounds(xn, scenario.bounds)[0]:
+                    status, err = "collided", f"swept disc hits an obstacle or leaves the workspace at step {t}"
+                    x = xn
+                    break
+            x = xn
+            if t + 1 >= st.stall_window:
+                back = xs[-st.stall_window - 1]
+                if np.linalg.norm(x - back) < st.stall_distance:
+                    status, err = "stalled", f"moved less than {st.stall_distance} m in {st.stall_window} steps"
+                    break
+        else:
+            if np.linalg.norm(x - scenario.goal) <= scenario.goal_tol:
+                status, err = "reached", ""
+    except InfeasibleStep as exc:
+        status, err = "infeasible", str(exc)
+    except Exception as exc:  # a solver bug on one instance must not stop the batch
+        status, err = "error", f"{exc.__class__.__name__}: {exc}"
+    wall = time.perf_counter() - t0
+    stats = dict(getattr(controller, "stats", {}) or {})
+    return Rollout(np.array(xs), np.array(us).reshape(-1, 2), status, solver, wall, stats, err)

@@ -1,0 +1,173 @@
+"""Shortest collision-free paths for the robot disc: L_ref and guidance routes.
+
+The free space of a disc of radius c among rectangles is the complement of
+rounded rectangles (Minkowski sums).  Its shortest paths are straight segments
+tangent to the rounded corners, so we search a visibility graph whose nodes
+lie on arcs just outside each rounded corner (spacing 15°, radius c/cos 7.5°,
+so chords between neighbours keep clearance c).  Every edge is checked with
+the exact segment–rectangle distance, so each returned path is truly
+collision-free, and its length exceeds the true shortest by at most the chord
+error on the arcs (< 0.6 % of the arc part).  This replaces the octile grid
+search of the authors (which overestimates by up to ~8 %); see docs/deviations.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .geometry import Bounds, as_rects, in_bounds, min_signed_distance, segment_rect_distance
+
+ARC_STEP = math.radians(15.0)
+
+
+@dataclass(frozen=True)
+class Route:
+    points: np.ndarray  # (K, 2) polyline, start to goal
+    length: float
+    clearance: float
+
+
+def _corner_nodes(rects: np.ndarray, clearance: float) -> np.ndarray:
+    """Points on circumscribing arcs around the exterior of every rectangle corner."""
+    if len(rects) == 0:
+        return np.zeros((0, 2))
+    k = int(round((math.pi / 2) / ARC_STEP)) + 1
+    R = clearance / math.cos(ARC_STEP / 2) * (1 + 1e-6) + 1e-9
+    # corners and the start angle of their exterior quarter
+    corners = [((0, 1), math.pi), ((2, 1), 1.5 * math.pi), ((2, 3), 0.0), ((0, 3), 0.5 * math.pi)]
+    out = []
+    for (ix, iy), a0 in corners:
+        ang = a0 + np.linspace(0.0, math.pi / 2, k)
+        c = rects[:, [ix, iy]]  # (M, 2)
+        pts = c[:, None, :] + R * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
+        out.append(pts.reshape(-1, 2))
+    return np.concatenate(out)
+
+
+def _visible(a: np.ndarray, b: np.ndarray, rects: np.ndarray, clearance: float, chunk: int = 8192) -> np.ndarray:
+    """(S,) boolean: segment a[i]-b[i] keeps at least `clearance` from every rectangle."""
+    if len(rects) == 0:
+        return np.ones(len(a), dtype=bool)
+    ok = np.empty(len(a), dtype=bool)
+    for i in range(0, len(a), chunk):
+        d = segment_rect_distance(a[i:i + chunk], b[i:i + chunk], rects)
+        ok[i:i + chunk] = d.min(axis=1) >= clearance
+    return ok
+
+
+def _dijkstra_dense(w: np.ndarray, src: int, dst: int) -> list[int] | None:
+    """Shortest path on a dense weight matrix (inf = no edge); small n, so O(n²) numpy."""
+    n = len(w)
+    dist = np.full(n, np.inf)
+    prev = np.full(n, -1)
+    done = np.zeros(n, dtype=bool)
+    dist[src] = 0.0
+    for _ in range(n):
+        cand = np.where(done, np.inf, dist)
+        u = int(np.argmin(cand))
+        if not np.isfinite(cand[u]):
+            return None
+        if u == dst:
+            break
+        done[u] = True
+        alt = dist[u] + w[u]
+        better = (alt < dist) & ~done
+        dist[better] = alt[better]
+        prev[better] = u
+    if not np.isfinite(dist[dst]):
+        return None
+    path = [dst]
+    while path[-1] != src:
+        path.append(int(prev[path[-1]]))
+    return path[::-1]
+
+
+def shortest_path(
+    start: np.ndarray, goal: np.ndarray, rects: np.ndarray, bounds: Bounds, clearance: float
+) -> Route | None:
+    """Shortest polyline from start to goal keeping `clearance` from every rectangle
+    and staying in the workspace; None when start or goal is blocked or no path exists."""
+    rects = as_rects(rects)
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    ends = np.stack([s, g])
+    if len(rects) and (min_signed_distance(ends, rects) < clearance).any():
+        return None
+    if not in_bounds(ends, bounds).all():
+        return None
+    if _visible(s[None], g[None], rects, clearance)[0]:
+        return Route(ends, float(np.linalg.norm(g - s)), clearance)
+    nodes = _corner_nodes(rects, clearance)
+    keep = in_bounds(nodes, bounds) & (min_signed_distance(nodes, rects) >= clearance)
+    pts = np.concatenate([ends, nodes[keep]])
+    n = len(pts)
+    iu, ju = np.triu_indices(n, k=1)
+    vis = _visible(pts[iu], pts[ju], rects, clearance)
+    w = np.full((n, n), np.inf)
+    lengths = np.linalg.norm(pts[iu[vis]] - pts[ju[vis]], axis=1)
+    w[iu[vis], ju[vis]] = lengths
+    w[ju[vis], iu[vis]] = lengths
+    idx = _dijkstra_dense(w, 0, 1)
+    if idx is None:
+        return None
+    poly = pts[idx]
+    return Route(poly, float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum()), clearance)
+
+
+def reference_route(scenario) -> Route | None:
+    """The shortest path for the bare robot disc: its length is L_ref."""
+    return scenario.cached(
+        "ref_route",
+        lambda: shortest_path(scenario.start, scenario.goal, scenario.obstacles, scenario.bounds, scenario.body_radius),
+    )
+
+
+def guidance_route(scenario, clearance: float = 0.45) -> Route | None:
+    """A route with extra clearance for planners to track; narrows the margin
+    step by step where a gap is too tight, down to the bare body radius."""
+
+    def make():
+        r = scenario.body_radius
+        for c in (clearance, 0.5 * (clearance + r), r * 1.02):
+            route = shortest_path(scenario.start, scenario.goal, scenario.obstacles, scenario.bounds, max(c, r))
+            if route is not None:
+                return route
+        return None
+
+    return scenario.cached(f"guidance_route_{clearance:.4f}", make)
+
+
+# ---------------------------------------------------------------- polyline helpers
+def arc_lengths(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (K,) along a polyline, starting at 0."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def point_at(points: np.ndarray, s: np.ndarray | float, cum: np.ndarray | None = None) -> np.ndarray:
+    """Point(s) at arc length s along the polyline (clamped to its ends)."""
+    cum = arc_lengths(points) if cum is None else cum
+    s = np.clip(np.asarray(s, dtype=float), 0.0, cum[-1])
+    x = np.interp(s, cum, points[:, 0])
+    y = np.interp(s, cum, points[:, 1])
+    return np.stack([x, y], axis=-1)
+
+
+def resample(points: np.ndarray, spacing: float) -> np.ndarray:
+    """The polyline resampled at (at most) `spacing` metres, ends kept."""
+    cum = arc_lengths(points)
+    n = max(2, int(math.ceil(cum[-1] / spacing)) + 1)
+    return point_at(points, np.linspace(0.0, cum[-1], n), cum)
+
+
+def project(points: np.ndarray, x: np.ndarray, cum: np.ndarray | None = None) -> float:
+    """Arc length of the polyline point closest to x."""
+    cum = arc_lengths(points) if cum is None else cum
+    a, b = points[:-1], points[1:]
+    ab = b - a
+    den = np.maximum((ab * ab).sum(axis=1), 1e-18)
+    t = np.clip(((x - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+    proj = a + t[:, None] * ab
+    i = int(np.argmin(np.linalg.norm(proj - x, axis=1)))
+    return float(cum[i] + t[i] * math.sqrt(den[i]))
