@@ -13,6 +13,7 @@ search of the authors (which overestimates by up to ~8 %); see docs/deviations.m
 from __future__ import annotations
 
 from dataclasses import dataclass
+import heapq
 import math
 
 import numpy as np
@@ -29,21 +30,28 @@ class Route:
     clearance: float
 
 
-def _corner_nodes(rects: np.ndarray, clearance: float) -> np.ndarray:
-    """Points on circumscribing arcs around the exterior of every rectangle corner."""
+def _corner_nodes(rects: np.ndarray, clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points on circumscribing arcs around the exterior of every rectangle corner,
+    and their unit radial directions (from the corner)."""
     if len(rects) == 0:
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros((0, 2))
     k = int(round((math.pi / 2) / ARC_STEP)) + 1
     R = clearance / math.cos(ARC_STEP / 2) * (1 + 1e-6) + 1e-9
     # corners and the start angle of their exterior quarter
     corners = [((0, 1), math.pi), ((2, 1), 1.5 * math.pi), ((2, 3), 0.0), ((0, 3), 0.5 * math.pi)]
-    out = []
+    pts, rad = [], []
     for (ix, iy), a0 in corners:
         ang = a0 + np.linspace(0.0, math.pi / 2, k)
+        unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         c = rects[:, [ix, iy]]  # (M, 2)
-        pts = c[:, None, :] + R * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
-        out.append(pts.reshape(-1, 2))
-    return np.concatenate(out)
+        pts.append((c[:, None, :] + R * unit[None]).reshape(-1, 2))
+        rad.append(np.broadcast_to(unit[None], (len(rects), k, 2)).reshape(-1, 2))
+    return np.concatenate(pts), np.concatenate(rad)
+
+
+# A taut path bends at a polygon vertex only along a supporting line, within
+# half the turning angle of the tangent: |direction · radial| <= sin(step/2).
+_TANGENT_TOL = math.sin(ARC_STEP / 2) + 0.02
 
 
 def _visible(a: np.ndarray, b: np.ndarray, rects: np.ndarray, clearance: float, chunk: int = 8192) -> np.ndarray:
@@ -57,31 +65,45 @@ def _visible(a: np.ndarray, b: np.ndarray, rects: np.ndarray, clearance: float, 
     return ok
 
 
-def _dijkstra_dense(w: np.ndarray, src: int, dst: int) -> list[int] | None:
-    """Shortest path on a dense weight matrix (inf = no edge); small n, so O(n²) numpy."""
-    n = len(w)
-    dist = np.full(n, np.inf)
+def _lazy_astar(pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearance: float) -> list[int] | None:
+    """A* from node 0 (start) to node 1 (goal) on the visibility graph.
+
+    Edges are tested only out of expanded nodes, and only along supporting
+    (tangent) directions at both corner ends, so most of the O(n²) edges are
+    never looked at.  `radial` is zero for the start and goal (no restriction).
+    """
+    n = len(pts)
+    g = np.full(n, np.inf)
     prev = np.full(n, -1)
-    done = np.zeros(n, dtype=bool)
-    dist[src] = 0.0
-    for _ in range(n):
-        cand = np.where(done, np.inf, dist)
-        u = int(np.argmin(cand))
-        if not np.isfinite(cand[u]):
-            return None
-        if u == dst:
-            break
-        done[u] = True
-        alt = dist[u] + w[u]
-        better = (alt < dist) & ~done
-        dist[better] = alt[better]
-        prev[better] = u
-    if not np.isfinite(dist[dst]):
-        return None
-    path = [dst]
-    while path[-1] != src:
-        path.append(int(prev[path[-1]]))
-    return path[::-1]
+    closed = np.zeros(n, dtype=bool)
+    hdist = np.linalg.norm(pts - pts[1], axis=1)
+    g[0] = 0.0
+    heap = [(hdist[0], 0)]
+    while heap:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        if u == 1:
+            path = [1]
+            while path[-1] != 0:
+                path.append(int(prev[path[-1]]))
+            return path[::-1]
+        closed[u] = True
+        cand = np.flatnonzero(~closed)
+        diff = pts[cand] - pts[u]
+        d = np.linalg.norm(diff, axis=1)
+        dirs = diff / np.maximum(d, 1e-12)[:, None]
+        tangent = (np.abs(dirs @ radial[u]) <= _TANGENT_TOL) & (np.abs((dirs * radial[cand]).sum(axis=1)) <= _TANGENT_TOL)
+        better = tangent & (g[u] + d < g[cand])
+        cand, d = cand[better], d[better]
+        if len(cand) == 0:
+            continue
+        vis = _visible(np.repeat(pts[u][None], len(cand), axis=0), pts[cand], rects, clearance)
+        for v, dv in zip(cand[vis], d[vis]):
+            g[v] = g[u] + dv
+            prev[v] = u
+            heapq.heappush(heap, (g[v] + hdist[v], int(v)))
+    return None
 
 
 def shortest_path(
@@ -98,17 +120,11 @@ def shortest_path(
         return None
     if _visible(s[None], g[None], rects, clearance)[0]:
         return Route(ends, float(np.linalg.norm(g - s)), clearance)
-    nodes = _corner_nodes(rects, clearance)
+    nodes, radial = _corner_nodes(rects, clearance)
     keep = in_bounds(nodes, bounds) & (min_signed_distance(nodes, rects) >= clearance)
     pts = np.concatenate([ends, nodes[keep]])
-    n = len(pts)
-    iu, ju = np.triu_indices(n, k=1)
-    vis = _visible(pts[iu], pts[ju], rects, clearance)
-    w = np.full((n, n), np.inf)
-    lengths = np.linalg.norm(pts[iu[vis]] - pts[ju[vis]], axis=1)
-    w[iu[vis], ju[vis]] = lengths
-    w[ju[vis], iu[vis]] = lengths
-    idx = _dijkstra_dense(w, 0, 1)
+    rad = np.concatenate([np.zeros((2, 2)), radial[keep]])
+    idx = _lazy_astar(pts, rad, rects, clearance)
     if idx is None:
         return None
     poly = pts[idx]

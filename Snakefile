@@ -1,0 +1,23 @@
+# dualmp: the whole benchmark as one DAG (DESIGN §1).  Thin on purpose: the
+# stages live in workflow/rules/*.smk and every rule calls the `dualmp` CLI.
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/instances.smk"
+include: "workflow/rules/reports.smk"
+
+
+rule all:
+    input:
+        rules.instances.input,
+        rules.family_figures.input,
+    default_target: True

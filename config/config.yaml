@@ -1,0 +1,94 @@
+# Paper scale (DESIGN §3): 100 / 500 / 500 instances per family, seeds 7 / 8 / 700.
+families: [LS, DC, SW, MB, LSM, BT]
+
+splits:
+  train: {count: 100, seed: 7}
+  eval: {count: 500, seed: 8}
+  probe: {count: 500, seed: 700}
+
+# A layout is redrawn while invalid (start/goal blocked, or no path for the disc).
+max_draws: 1000
+
+robot:
+  body_radius: 0.25
+  u_max: 3.0
+  dt: 0.075
+  horizon: 900
+
+drift:
+  sink: {a: [0.25, 0.85], b: [0.25, 0.85], s: [-0.6, 0.6]}
+  rotate_cw: {d: [0.25, 0.75], omega: [0.8, 1.9]}
+  rotate_ccw: {d: [0.25, 0.75], omega: [0.8, 1.9]}
+  weak_shear: {a: [0.35, 0.9], b: [0.35, 0.9], s: [-0.9, 0.9]}
+
+family_params:
+  LS:
+    bounds: [-10, 10, -10, 10]
+    start: [5, 5]
+    goal: [0, 0]
+    goal_tol: 0.5
+    regimes: [sink, rotate_cw, rotate_ccw, weak_shear]
+    n_boxes: [3, 5]
+    side: [1.2, 2.8]
+    center_range: [-2.5, 7.5]   # box centres, both axes (paper silent; docs/families.md)
+    keep_start_goal: 0.9
+    keep_between: 0.25
+  DC:
+    bounds: [-10, 10, -10, 10]
+    start: [5, 5]
+    goal: [0, 0]
+    goal_tol: 0.5
+    regimes: [sink, rotate_cw, rotate_ccw, weak_shear]
+    n_boxes: [9, 14]
+    side: [0.7, 1.8]
+    center_range: [-2.5, 7.5]
+    keep_start_goal: 0.9
+    keep_between: 0.25
+  SW:
+    bounds: [-10, 10, -10, 10]
+    start: [5, 5]
+    goal: [0, 0]
+    goal_tol: 0.5
+    regimes: [sink, rotate_cw, rotate_ccw, weak_shear]
+    n_walls: [2, 4]
+    rows: [-5.5, -2.4, 0.7, 3.8]
+    thickness: [0.35, 0.7]
+    gap_width: [1.3, 2.4]
+    gap_offset: [2.0, 5.5]
+  MB:
+    bounds: [-10, 10, -10, 10]
+    start: [5, 5]
+    goal: [0, 0]
+    goal_tol: 0.5
+    regimes: [sink, rotate_cw, rotate_ccw, weak_shear]
+    thickness: 0.45
+    vertical_x: [-6, -2, 2, 6]
+    v_gap: [1.6, 2.8]
+    horizontal_y: [-6.5, -1.5, 3.5]
+    p_horizontal: 0.65
+    h_gap: [1.7, 3.0]
+    gap_center: [-5.5, 5.5]
+  LSM:
+    bounds: [-30, 30, -30, 30]
+    start: [25, 24]
+    goal: [-25, -24]
+    goal_tol: 0.6
+    regimes: [sink, rotate_cw, rotate_ccw]
+    rows: [18, 14, 10, 6, 2, -2, -6, -10, -14, -18]
+    barrier_center: [5.5, 7.0]
+    barrier_width: [12.0, 13.5]
+    barrier_height: [1.8, 2.2]
+    blocker_size: [3.0, 2.4]
+    blocker_center: [13.0, 15.0]
+    blocker_drop: [1.5, 2.2]
+  BT:
+    bounds: [-10, 10, -10, 10]
+    start: [5, 5]
+    goal: [0, 0]
+    goal_tol: 0.5
+    regimes: [sink, rotate_cw, rotate_ccw, weak_shear]
+    side: [4.0, 6.5]
+    thickness: [0.35, 0.75]
+    center_x: [-2.0, 2.0]
+    center_y: [-1.8, 1.8]
+    opening: [1.0, 1.9]

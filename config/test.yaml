@@ -1,0 +1,7 @@
+# Tiny overlay on config/config.yaml for tests and CI:
+#   snakemake -j2 all --configfile config/test.yaml
+#   dualmp instances ... --config config/config.yaml config/test.yaml
+splits:
+  train: {count: 3, seed: 7}
+  eval: {count: 3, seed: 8}
+  probe: {count: 2, seed: 700}

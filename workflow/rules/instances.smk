@@ -1,0 +1,33 @@
+# Stage 1: the instance sets, one Parquet file per (family, split).
+
+
+rule instance_set:
+    output:
+        "data/instances/{family}/{split}.parquet",
+    params:
+        configs=CONFIGFILES,
+        # rerun triggers: exactly the config values this file depends on
+        family_cfg=lambda w: canon(config["family_params"][w.family]),
+        split_cfg=lambda w: canon(config["splits"][w.split]),
+        shared_cfg=canon({k: config[k] for k in ("robot", "drift", "max_draws")}),
+    log:
+        "logs/instances/{family}/{split}.log",
+    benchmark:
+        "benchmarks/instances/{family}/{split}.tsv"
+    shell:
+        "dualmp instances --family {wildcards.family} --split {wildcards.split} "
+        "--config {params.configs} --out {output} > {log} 2>&1"
+
+
+rule instances:
+    input:
+        expand("data/instances/{family}/{split}.parquet", family=FAMILIES, split=SPLITS),
+
+
+for _fam in FAMILIES:
+
+    rule:
+        name:
+            f"family_{_fam}"
+        input:
+            expand("data/instances/{family}/{split}.parquet", family=[_fam], split=SPLITS),

@@ -1,0 +1,162 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: dualmp workflow configuration (config/config.yaml; overlays such as config/test.yaml are merged on top)
+type: object
+definitions:
+  range:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  posrange:
+    type: array
+    items: {type: number, exclusiveMinimum: 0}
+    minItems: 2
+    maxItems: 2
+  intrange:
+    type: array
+    items: {type: integer, minimum: 0}
+    minItems: 2
+    maxItems: 2
+  bounds:
+    type: array
+    items: {type: number}
+    minItems: 4
+    maxItems: 4
+  point:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  regimes:
+    type: array
+    minItems: 1
+    items: {enum: [sink, rotate_cw, rotate_ccw, weak_shear]}
+  split:
+    type: object
+    additionalProperties: false
+    required: [count, seed]
+    properties:
+      count: {type: integer, minimum: 0}
+      seed: {type: integer, minimum: 0}
+  common:
+    type: object
+    required: [bounds, start, goal, goal_tol, regimes]
+    properties:
+      bounds: {$ref: "#/definitions/bounds"}
+      start: {$ref: "#/definitions/point"}
+      goal: {$ref: "#/definitions/point"}
+      goal_tol: {type: number, exclusiveMinimum: 0}
+      regimes: {$ref: "#/definitions/regimes"}
+  boxes:
+    allOf:
+      - $ref: "#/definitions/common"
+      - type: object
+        required: [n_boxes, side, center_range, keep_start_goal, keep_between]
+        properties:
+          n_boxes: {$ref: "#/definitions/intrange"}
+          side: {$ref: "#/definitions/posrange"}
+          center_range: {$ref: "#/definitions/range"}
+          keep_start_goal: {type: number, minimum: 0}
+          keep_between: {type: number, minimum: 0}
+          place_tries: {type: integer, minimum: 1}
+required: [families, splits, max_draws, robot, drift, family_params]
+properties:
+  families:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items: {enum: [LS, DC, SW, MB, LSM, BT]}
+  splits:
+    type: object
+    additionalProperties: false
+    required: [train, eval, probe]
+    properties:
+      train: {$ref: "#/definitions/split"}
+      eval: {$ref: "#/definitions/split"}
+      probe: {$ref: "#/definitions/split"}
+  max_draws: {type: integer, minimum: 1}
+  robot:
+    type: object
+    additionalProperties: false
+    required: [body_radius, u_max, dt, horizon]
+    properties:
+      body_radius: {type: number, exclusiveMinimum: 0}
+      u_max: {type: number, exclusiveMinimum: 0}
+      dt: {type: number, exclusiveMinimum: 0}
+      horizon: {type: integer, minimum: 1}
+  drift:
+    type: object
+    additionalProperties: false
+    required: [sink, rotate_cw, rotate_ccw, weak_shear]
+    properties:
+      sink:
+        type: object
+        required: [a, b, s]
+        properties: {a: {$ref: "#/definitions/range"}, b: {$ref: "#/definitions/range"}, s: {$ref: "#/definitions/range"}}
+      rotate_cw:
+        type: object
+        required: [d, omega]
+        properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
+      rotate_ccw:
+        type: object
+        required: [d, omega]
+        properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
+      weak_shear:
+        type: object
+        required: [a, b, s]
+        properties: {a: {$ref: "#/definitions/range"}, b: {$ref: "#/definitions/range"}, s: {$ref: "#/definitions/range"}}
+  family_params:
+    type: object
+    additionalProperties: false
+    required: [LS, DC, SW, MB, LSM, BT]
+    properties:
+      LS: {$ref: "#/definitions/boxes"}
+      DC: {$ref: "#/definitions/boxes"}
+      SW:
+        allOf:
+          - $ref: "#/definitions/common"
+          - type: object
+            required: [n_walls, rows, thickness, gap_width, gap_offset]
+            properties:
+              n_walls: {$ref: "#/definitions/intrange"}
+              rows: {type: array, items: {type: number}, minItems: 1}
+              thickness: {$ref: "#/definitions/posrange"}
+              gap_width: {$ref: "#/definitions/posrange"}
+              gap_offset: {$ref: "#/definitions/range"}
+      MB:
+        allOf:
+          - $ref: "#/definitions/common"
+          - type: object
+            required: [thickness, vertical_x, v_gap, horizontal_y, p_horizontal, h_gap, gap_center]
+            properties:
+              thickness: {type: number, exclusiveMinimum: 0}
+              vertical_x: {type: array, items: {type: number}}
+              v_gap: {$ref: "#/definitions/posrange"}
+              horizontal_y: {type: array, items: {type: number}}
+              p_horizontal: {type: number, minimum: 0, maximum: 1}
+              h_gap: {$ref: "#/definitions/posrange"}
+              gap_center: {$ref: "#/definitions/range"}
+      LSM:
+        allOf:
+          - $ref: "#/definitions/common"
+          - type: object
+            required: [rows, barrier_center, barrier_width, barrier_height, blocker_size, blocker_center, blocker_drop]
+            properties:
+              rows: {type: array, items: {type: number}, minItems: 1}
+              barrier_center: {$ref: "#/definitions/range"}
+              barrier_width: {$ref: "#/definitions/posrange"}
+              barrier_height: {$ref: "#/definitions/posrange"}
+              blocker_size: {$ref: "#/definitions/posrange"}
+              blocker_center: {$ref: "#/definitions/range"}
+              blocker_drop: {$ref: "#/definitions/range"}
+      BT:
+        allOf:
+          - $ref: "#/definitions/common"
+          - type: object
+            required: [side, thickness, center_x, center_y, opening]
+            properties:
+              side: {$ref: "#/definitions/posrange"}
+              thickness: {$ref: "#/definitions/posrange"}
+              center_x: {$ref: "#/definitions/range"}
+              center_y: {$ref: "#/definitions/range"}
+              opening: {$ref: "#/definitions/posrange"}
