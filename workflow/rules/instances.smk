@@ -5,7 +5,6 @@ rule instance_set:
     output:
         "data/instances/{family}/{split}.parquet",
     params:
-        configs=CONFIGFILES,
         # rerun triggers: exactly the config values this file depends on
         family_cfg=lambda w: canon(config["family_params"][w.family]),
         split_cfg=lambda w: canon(config["splits"][w.split]),
@@ -16,7 +15,7 @@ rule instance_set:
         "benchmarks/instances/{family}/{split}.tsv"
     shell:
         "dualmp instances --family {wildcards.family} --split {wildcards.split} "
-        "--config {params.configs} --out {output} > {log} 2>&1"
+        "--config {CONFIGFILES} --out {output} > {log} 2>&1"
 
 
 rule instances:

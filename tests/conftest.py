@@ -1,0 +1,35 @@
+"""Shared fixtures: the repository root, the merged test config, hand-made scenarios."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualmp import config as cfgmod
+from dualmp.dynamics import Drift
+from dualmp.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def root() -> Path:
+    return ROOT
+
+
+@pytest.fixture(scope="session")
+def test_cfg() -> dict:
+    return cfgmod.load([ROOT / "config/config.yaml", ROOT / "config/test.yaml"])
+
+
+@pytest.fixture(scope="session")
+def paper_cfg() -> dict:
+    return cfgmod.load(ROOT / "config/config.yaml")
+
+
+def box_scenario(box=(1.8, 1.8, 3.2, 3.2), regime: str = "sink") -> Scenario:
+    """Start (5, 5), goal (0, 0), one box between them."""
+    return Scenario(bounds=(-10, 10, -10, 10), start=(5, 5), goal=(0, 0),
+                    obstacles=np.array([box], dtype=float),
+                    drift=Drift(regime, a=0.5, b=0.5, shear=0.2), goal_tol=0.5)

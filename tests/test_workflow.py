@@ -1,0 +1,54 @@
+"""End-to-end: the Snakemake workflow on config/test.yaml in a temporary directory."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pandas as pd
+import pytest
+
+from dualmp.families import FAMILIES
+from dualmp.scenario import INSTANCE_COLUMNS
+
+
+def _copy_workflow(root, dest):
+    shutil.copy(root / "Snakefile", dest / "Snakefile")
+    shutil.copytree(root / "workflow", dest / "workflow")
+    shutil.copytree(root / "config", dest / "config")
+
+
+def _snake(cwd, *args, check=True):
+    proc = subprocess.run(["snakemake", *args], cwd=cwd, capture_output=True, text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
+    return proc
+
+
+@pytest.mark.slow
+def test_instances_stage_end_to_end(tmp_path, root, test_cfg):
+    _copy_workflow(root, tmp_path)
+    _snake(tmp_path, "-j2", "instances", "--configfile", "config/test.yaml")
+    for fam in FAMILIES:
+        for split in ("train", "eval", "probe"):
+            df = pd.read_parquet(tmp_path / f"data/instances/{fam}/{split}.parquet")
+            assert len(df) == test_cfg["splits"][split]["count"]
+            assert set(INSTANCE_COLUMNS) <= set(df.columns)
+            assert (df["family"] == fam).all() and (df["split"] == split).all()
+            assert (tmp_path / f"logs/instances/{fam}/{split}.log").exists()
+    # nothing left to do, and a changed family parameter reruns only that family
+    assert "Nothing to be done" in _snake(tmp_path, "-n", "instances", "--configfile", "config/test.yaml").stdout
+    over = tmp_path / "config/over.yaml"
+    over.write_text((tmp_path / "config/test.yaml").read_text() + "family_params:\n  BT:\n    opening: [1.1, 1.9]\n")
+    dry = _snake(tmp_path, "-n", "instances", "--configfile", "config/over.yaml").stdout
+    assert "instance_set 3" in " ".join(dry.split())
+    assert "output: data/instances/BT/eval.parquet" in dry and "output: data/instances/LS/" not in dry
+
+
+def test_dry_run_all_and_bad_config(tmp_path, root):
+    _copy_workflow(root, tmp_path)
+    _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml")
+    bad = tmp_path / "config/bad.yaml"
+    bad.write_text("families: [LS, XX]\n")
+    proc = _snake(tmp_path, "-n", "all", "--configfile", "config/bad.yaml", check=False)
+    assert proc.returncode != 0
+    assert "XX" in proc.stdout + proc.stderr
