@@ -1,0 +1,613 @@
+"""Nonlinear MPC System-2: a CasADi NLP built once per process, re-solved every step.
+
+Formulation (DESIGN §6, the authors' acados settings as the starting point):
+
+* state z = [x, y, u_x, u_y] (position and the control last applied), stage
+  input v = [du_x, du_y, s]: the control rate |du| <= du_max and one obstacle
+  slack s >= 0; u_k = u_{k-1} + dt·du_k, |u_k| <= u_max per axis, and the
+  position follows `dynamics.step_casadi` (the Euler model of `step_np`);
+* stage k constrains the *next* position p_{k+1} = F(z_k, v_k) against K
+  obstacle slots, softly: h_j(p_{k+1}) + s_k >= 0.  Writing the path rows on
+  (z_k, v_k) keeps the stage-wise structure fatrop's detection needs;
+* cost: w_pos‖p_k − r_k‖² + w_u‖u_k‖² + w_du‖du_k‖² + w_s1·s + w_s2·s²,
+  terminal w_term‖p_N − r_N‖², where r_k lies ref_spacing·k ahead along the
+  guidance route from the robot's (windowed) projection on it.
+
+Obstacle models (`obstacle_model`):
+* "distance" (default, ours): h = signed distance to the bare rectangle minus
+  `margin` (C¹ outside the rectangle).  It matches the strict check exactly;
+* "superellipse" (the authors'): h = min(a, b)·(‖(Δx/a, Δy/b)‖₁₀ − 1) around
+  the rectangle inflated by `inflate` (0.32).  Its corners hug elongated
+  rectangles (a 13 × 2 barrier: the superellipse passes 0.05 m from the real
+  corner), so under our strict check it collides on walls; see docs.
+
+One NLP serves every scenario: the current state enters through the bounds of
+z_0; the drift coefficients, K obstacle rectangles and N reference points are
+NLP parameters.  With more than K rectangles the K nearest to the look-ahead
+window are used (slots kept stable between steps so the warm start stays
+meaningful); fewer are padded with far-away dummies.  Solvers are cached per
+process and per (solver, settings, dt): build/compile time is paid once and
+reported separately as `build_time_s`.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+import hashlib
+import inspect
+import math
+import os
+from pathlib import Path
+import shutil
+import time
+from typing import Any
+
+import numpy as np
+
+from .. import dynamics
+from ..dynamics import drift_casadi, drift_np, step_casadi, step_np
+from ..geometry import inflate, min_signed_distance, signed_distance
+from ..routing import Route, arc_lengths, guidance_route, point_at, reference_route, shortest_path
+from ..scenario import Scenario
+from .base import InfeasibleStep, LoopSettings, Rollout, run_closed_loop
+
+SOLVERS = ("fatrop", "ipopt", "sqp_rti")
+OBSTACLE_MODELS = ("distance", "superellipse")
+_FAR = 1.0e3  # dummy obstacles sit this far from the robot
+_SAMPLES = np.linspace(0.0, 1.0, 5)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tunable MPC settings; defaults follow DESIGN §6 unless marked (ours)."""
+
+    horizon: int = 20
+    du_max: float = 12.0
+    w_pos: float = 75.0
+    w_u: float = 0.75
+    w_du: float = 0.5
+    w_term: float = 150.0
+    obstacle_model: str = "distance"  # (ours) see module docstring
+    margin: float = 0.32  # distance model: keep the centre this far from the bare rectangle
+    inflate: float = 0.32  # superellipse model: inflation of the rectangles
+    exponent: int = 10
+    n_obstacles: int = 8  # K slots (ours; the authors passed every rectangle)
+    w_slack_l1: float = 1.0e5  # (ours; exact-penalty size, so the soft constraints act hard when they can)
+    w_slack_l2: float = 1.0e4
+    ref_spacing: float = 0.18
+    route_clearance: float = 0.45
+    bounds_margin: float = 0.05  # the strict check bounds the centre, not the disc
+    replan_deviation: float = 0.8  # (ours) re-route from the robot when this far off the route
+    replan_every: int = 15  # ... at most once per this many steps
+    max_iter: int = 50
+    tol: float = 1.0e-4
+    mu_init: float = 1.0e-2
+    rti_iters: int = 1  # SQP iterations per step for "sqp_rti"
+    max_fallback: int = 10  # consecutive failed solves tolerated (shifted plan)
+    safety_check: bool = True  # (ours) reject a first control whose next segment collides
+    jit: bool = False  # compile the NLP functions with the system C compiler
+
+
+# ---------------------------------------------------------------- NLP build
+@dataclass
+class _Nlp:
+    solver: Any
+    n_w: int
+    n_g: int
+    lbg: np.ndarray
+    ubg: np.ndarray
+    eq: np.ndarray  # rows that are dynamics (gap-closing) equalities
+    idx_z: np.ndarray  # (N+1, 4) indices of z_k in w
+    idx_v: np.ndarray  # (N, 3) indices of v_k in w
+    build_time_s: float
+    solver_name: str
+
+
+_CACHE: dict[tuple, _Nlp] = {}
+
+
+def _h_distance(p, rect, margin: float):
+    """Signed distance of p to the rectangle (cx, cy, half-width, half-height), minus margin."""
+    import casadi as ca
+
+    qx = ca.fabs(p[0] - rect[0]) - rect[2]
+    qy = ca.fabs(p[1] - rect[1]) - rect[3]
+    outside = ca.sqrt(ca.fmax(qx, 0) ** 2 + ca.fmax(qy, 0) ** 2 + 1e-12)
+    inside = ca.fmin(ca.fmax(qx, qy), 0)
+    return outside + inside - margin
+
+
+def _h_superellipse(p, rect, n: int):
+    """Metric-scaled superellipse margin (> 0 outside) around (cx, cy, a, b)."""
+    import casadi as ca
+
+    dx = (p[0] - rect[0]) / rect[2]
+    dy = (p[1] - rect[1]) / rect[3]
+    r = (dx**n + dy**n + 1e-12) ** (1.0 / n)
+    return ca.fmin(rect[2], rect[3]) * (r - 1.0)
+
+
+def mpc_step_function(dt: float):
+    """The CasADi stage map F(z, du, coef) -> z_next used inside the NLP (exposed for tests)."""
+    import casadi as ca
+
+    z = ca.SX.sym("z", 4)
+    du = ca.SX.sym("du", 2)
+    coef = ca.SX.sym("coef", 6)
+    u = z[2:4] + dt * du
+    p = step_casadi(z[0:2], u, coef, dt)
+    return ca.Function("F", [z, du, coef], [ca.vertcat(p, u)])
+
+
+def _solver_options(solver: str, S: MPCSettings, eq: list[bool]) -> tuple[str, dict]:
+    opts: dict[str, Any] = {"expand": True, "print_time": False}
+    if S.jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_serialize": "embed",
+                     "jit_options": {"flags": ["-O1"], "verbose": False}})
+    if solver == "ipopt":
+        opts["ipopt"] = {
+            "print_level": 0, "sb": "yes", "max_iter": S.max_iter, "tol": S.tol,
+            "acceptable_tol": 10 * S.tol, "acceptable_iter": 3, "mu_init": S.mu_init,
+            "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+            "warm_start_mult_bound_push": 1e-6, "linear_solver": "mumps",
+        }
+        return "ipopt", opts
+    if solver == "fatrop":
+        opts["structure_detection"] = "auto"
+        opts["equality"] = eq
+        opts["fatrop"] = {"print_level": 0, "max_iter": S.max_iter, "tol": S.tol, "mu_init": S.mu_init}
+        return "fatrop", opts
+    if solver == "sqp_rti":
+        opts.update({
+            "qpsol": "qrqp", "max_iter": S.rti_iters, "print_header": False,
+            "print_iteration": False, "print_status": False, "error_on_fail": False,
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "convexify_strategy": "regularize",
+        })
+        return "sqpmethod", opts
+    raise ValueError(f"unknown MPC solver {solver!r}; expected one of {SOLVERS}")
+
+
+def _cache_path(key: tuple) -> Path:
+    """On-disk home of a JIT-compiled solver, keyed by everything that shapes it:
+    the settings, dt, the CasADi version and the source of the NLP code."""
+    import casadi as ca
+
+    src = "".join(inspect.getsource(f) for f in (
+        build_nlp, _build_nlp, _solver_options, _h_distance, _h_superellipse, mpc_step_function,
+        step_casadi, drift_casadi, dynamics._field))
+    digest = hashlib.sha256(repr((key, ca.__version__, src)).encode()).hexdigest()[:16]
+    root = Path(os.environ.get("DUALMP_CACHE_DIR", Path.home() / ".cache" / "dualmp"))
+    return root / f"mpc_{key[0]}_{digest}.casadi"
+
+
+def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
+    """The parametric MPC NLP for `solver`, cached for the process lifetime.
+
+    With settings.jit the NLP functions are compiled by the system C compiler
+    (once per machine, ~15-40 s) and the solver is stored under
+    $DUALMP_CACHE_DIR (default ~/.cache/dualmp), so later processes load it in
+    a fraction of a second; without a C compiler it falls back to the SX VM."""
+    key = (solver, repr(asdict(settings)), float(dt))
+    if key in _CACHE:
+        return _CACHE[key]
+    t0 = time.perf_counter()
+    S = settings
+    if S.jit and not (shutil.which("gcc") or shutil.which("cc")):
+        S = replace(S, jit=False)
+    if S.jit:
+        import casadi as ca
+
+        path = _cache_path(key)
+        meta = _build_nlp(solver, replace(S, jit=False), dt, make_solver=False)
+        sol = None
+        if path.exists():
+            try:
+                sol = ca.Function.load(str(path))
+            except Exception:  # a stale or truncated cache file: rebuild it
+                sol = None
+        if sol is None:
+            sol = _build_nlp(solver, S, dt).solver
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            sol.save(str(tmp))
+            os.replace(tmp, path)  # atomic: concurrent builders never see half a file
+        out = replace(meta, solver=sol)
+    else:
+        out = _build_nlp(solver, S, dt)
+    out.build_time_s = time.perf_counter() - t0
+    _CACHE[key] = out
+    return out
+
+
+def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool = True) -> _Nlp:
+    import casadi as ca
+
+    S = settings
+    if S.obstacle_model not in OBSTACLE_MODELS:
+        raise ValueError(f"unknown obstacle model {S.obstacle_model!r}; expected one of {OBSTACLE_MODELS}")
+    N, K = S.horizon, S.n_obstacles
+    F = mpc_step_function(dt)
+    coef = ca.SX.sym("coef", 6)
+    rects = ca.SX.sym("rects", 4, K)
+    refs = ca.SX.sym("refs", 2, N)
+    p_all = ca.vertcat(coef, ca.vec(rects), ca.vec(refs))
+
+    def h(p, j):
+        if S.obstacle_model == "distance":
+            return _h_distance(p, rects[:, j], S.margin)
+        return _h_superellipse(p, rects[:, j], S.exponent)
+
+    w, g, eq = [], [], []
+    idx_z, idx_v = [], []
+    n = 0
+    J = 0
+    Z = ca.SX.sym("z0", 4)
+    w.append(Z); idx_z.append(np.arange(n, n + 4)); n += 4
+    for k in range(N):
+        V = ca.SX.sym(f"v{k}", 3)
+        w.append(V); idx_v.append(np.arange(n, n + 3)); n += 3
+        Zn_expr = F(Z, V[0:2], coef)
+        Zn = ca.SX.sym(f"z{k + 1}", 4)
+        w.append(Zn); idx_z.append(np.arange(n, n + 4)); n += 4
+        # per stage: gap-closing rows z_{k+1} − F(z_k, v_k) first (fatrop's
+        # structure detection), then the path rows, functions of (z_k, v_k) only
+        g.append(Zn - Zn_expr); eq += [True] * 4
+        for j in range(K):
+            g.append(h(Zn_expr[0:2], j) + V[2]); eq.append(False)
+        J += S.w_du * ca.sumsqr(V[0:2]) + S.w_slack_l1 * V[2] + S.w_slack_l2 * V[2] ** 2
+        wp = S.w_term if k == N - 1 else S.w_pos
+        J += wp * ca.sumsqr(Zn[0:2] - refs[:, k]) + S.w_u * ca.sumsqr(Zn[2:4])
+        Z = Zn
+    sol = None
+    if make_solver:
+        nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": p_all}
+        plugin, opts = _solver_options(solver, S, eq)
+        sol = ca.nlpsol(f"mpc_{solver}", plugin, nlp, opts)
+    eqa = np.array(eq)
+    return _Nlp(sol, n, len(eqa), np.zeros(len(eqa)), np.where(eqa, 0.0, np.inf), eqa,
+                np.array(idx_z), np.array(idx_v), 0.0, solver)
+
+
+# ---------------------------------------------------------------- helpers
+def _rect_params(rects: np.ndarray, S: MPCSettings) -> np.ndarray:
+    """(M, 4) centre and half-sizes: of the bare rectangles (distance model) or
+    of the rectangles inflated by S.inflate (superellipse model)."""
+    r = rects if S.obstacle_model == "distance" else inflate(rects, S.inflate)
+    return np.column_stack([0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]),
+                            0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1])])
+
+
+def _local_project(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: float,
+                   back: float, ahead: float) -> tuple[float, float]:
+    """(arc length, distance) of the route point closest to x within
+    [s_prev − back, s_prev + ahead]: a windowed projection, so a route that folds
+    back near itself is not skipped ahead."""
+    a, b = points[:-1], points[1:]
+    lo, hi = s_prev - back, s_prev + ahead
+    ab = b - a
+    den = np.maximum((ab * ab).sum(axis=1), 1e-18)
+    t = np.clip(((x - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+    s = np.clip(cum[:-1] + t * np.sqrt(den), lo, hi)
+    keep = (cum[1:] >= lo) & (cum[:-1] <= hi)
+    s = np.clip(s, cum[:-1], cum[1:])
+    proj = a + ((s - cum[:-1]) / np.sqrt(den))[:, None] * ab
+    d = np.linalg.norm(proj - x, axis=1)
+    if keep.any():
+        d = np.where(keep, d, np.inf)
+    i = int(np.argmin(d))
+    return float(s[i]), float(d[i])
+
+
+def _warm_arrays(warm_start: Any) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """Accept (T+1, 2) states, (T+1, 4) [x, y, u_x, u_y] rows (the last row's
+    control ignored), an object with .states/.controls (a Rollout) or a
+    (states, controls) pair."""
+    if warm_start is None:
+        return None
+    if hasattr(warm_start, "states"):
+        us = getattr(warm_start, "controls", None)
+        return np.asarray(warm_start.states, float).reshape(-1, 2), (None if us is None else np.asarray(us, float).reshape(-1, 2))
+    if isinstance(warm_start, (tuple, list)) and len(warm_start) == 2:
+        return np.asarray(warm_start[0], float).reshape(-1, 2), np.asarray(warm_start[1], float).reshape(-1, 2)
+    a = np.asarray(warm_start, float)
+    if a.ndim == 2 and a.shape[1] == 4:
+        return a[:, :2], a[:-1, 2:4]
+    if a.ndim == 2 and a.shape[1] == 2:
+        return a, None
+    raise ValueError(f"warm_start must be (T+1, 2) or (T+1, 4); got shape {a.shape}")
+
+
+# ---------------------------------------------------------------- controller
+class MPCController:
+    """Receding-horizon controller: one NLP solve per step, warm-started from the
+    shifted previous solution (primal, and multipliers where the solver takes
+    them); a failed solve falls back to the shifted previous plan."""
+
+    def __init__(self, solver: str = "fatrop", settings: MPCSettings | None = None) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown MPC solver {solver!r}; expected one of {SOLVERS}")
+        self.solver_name = solver
+        self.settings = settings or MPCSettings()
+        self._stats: dict = {}
+        self._nlp: _Nlp | None = None
+        self._dt = math.nan
+        self.solve_times: list[float] = []
+
+    def prepare(self, dt: float) -> _Nlp:
+        """Build (or fetch) the NLP; call before the planning clock starts."""
+        if self._nlp is None or self._dt != dt:
+            self._nlp = build_nlp(self.solver_name, self.settings, dt)
+            self._dt = dt
+        return self._nlp
+
+    # -------------------------------------------------------- reset
+    def reset(self, scenario: Scenario, warm_start: Any = None) -> None:
+        S = self.settings
+        nlp = self.prepare(scenario.dt)
+        self.sc = scenario
+        self._stats = {"solver": self.solver_name, "build_time_s": nlp.build_time_s}
+        self.solve_times: list[float] = []
+        self.iters: list[int] = []
+        self.n_fail = self.n_fallback = self.n_inexact = self.n_unsafe = self.n_replans = 0
+        self.fail_reasons: dict[str, int] = {}
+        self.warm = _warm_arrays(warm_start)
+        # the guidance route narrows its clearance down to 1.02·r_body; a goal
+        # closer than that to a wall (valid instances allow it) needs the bare-disc route
+        self._set_route(guidance_route(scenario, S.route_clearance) or reference_route(scenario))
+        self.last_replan = -10**9
+        self.rect_all = _rect_params(scenario.obstacles, S)
+        self.slots = [-1] * S.n_obstacles
+        self.u_prev = np.zeros(2)
+        b = scenario.bounds
+        m = S.bounds_margin
+        N = S.horizon
+        self.lbx = np.full(nlp.n_w, -np.inf)
+        self.ubx = np.full(nlp.n_w, np.inf)
+        iz, iv = nlp.idx_z[1:], nlp.idx_v
+        self.lbx[iz[:, 0]], self.ubx[iz[:, 0]] = b[0] + m, b[1] - m
+        self.lbx[iz[:, 1]], self.ubx[iz[:, 1]] = b[2] + m, b[3] - m
+        self.lbx[iz[:, 2:]], self.ubx[iz[:, 2:]] = -scenario.u_max, scenario.u_max
+        self.lbx[iv[:, :2]], self.ubx[iv[:, :2]] = -S.du_max, S.du_max
+        self.lbx[iv[:, 2]], self.ubx[iv[:, 2]] = 0.0, np.inf
+        self.w: np.ndarray | None = None
+        self.lam_g = np.zeros(nlp.n_g)
+        self.lam_x = np.zeros(nlp.n_w)
+        self.plan_u: np.ndarray | None = None  # (N, 2) controls of the last good plan
+        self.plan_age = 0
+        self.fails = 0
+        assert N == len(nlp.idx_v)
+
+    def _set_route(self, route: Route | None) -> None:
+        if route is None:
+            raise InfeasibleStep("no guidance route from the robot to the goal")
+        self.route = route.points
+        self.cum = arc_lengths(self.route)
+        self.s = 0.0
+
+    def _replan(self, x: np.ndarray, t: int) -> None:
+        """Re-route from the robot (drift pushed it off the route): the same
+        visibility-graph search, with the clearance it can still afford."""
+        sc, S = self.sc, self.settings
+        self.last_replan = t
+        clear = float(min_signed_distance(x[None], sc.obstacles)[0]) if len(sc.obstacles) else np.inf
+        r = sc.body_radius
+        for c in (S.route_clearance, 0.5 * (S.route_clearance + r), 1.02 * r):
+            if c < clear:
+                route = shortest_path(x, sc.goal, sc.obstacles, sc.bounds, c)
+                if route is not None:
+                    self.n_replans += 1
+                    self._set_route(route)
+                    return
+
+    # -------------------------------------------------------- per step
+    def _references(self, x: np.ndarray, t: int) -> np.ndarray:
+        S = self.settings
+        self.s, dev = _local_project(self.route, self.cum, x, self.s, back=1.0, ahead=3.0)
+        if dev > S.replan_deviation and t - self.last_replan >= S.replan_every:
+            self._replan(x, t)
+            self.s, _ = _local_project(self.route, self.cum, x, 0.0, back=0.0, ahead=3.0)
+        s = self.s + S.ref_spacing * np.arange(1, S.horizon + 1)
+        return point_at(self.route, s, self.cum)
+
+    def _select_obstacles(self, x: np.ndarray, refs: np.ndarray) -> np.ndarray:
+        """K obstacle slots: the rectangles nearest to the look-ahead polyline;
+        a rectangle that stays selected keeps its slot."""
+        K = self.settings.n_obstacles
+        M = len(self.rect_all)
+        if M <= K:
+            chosen = list(range(M))
+        else:
+            pts = [x[None], refs[2::3]]
+            if self.w is not None:
+                pts.append(self.w[self._nlp.idx_z[2::3, :2]])
+            d = signed_distance(np.vstack(pts), self.sc.obstacles).min(axis=0)
+            chosen = [int(j) for j in np.argsort(d, kind="stable")[:K]]
+        keep = set(chosen)
+        slots = [j if j in keep else -1 for j in self.slots]
+        for j in chosen:
+            if j not in slots:
+                slots[slots.index(-1)] = j
+        self.slots = slots
+        out = np.empty((K, 4))
+        for i, j in enumerate(slots):
+            out[i] = self.rect_all[j] if j >= 0 else (x[0] + _FAR + 10.0 * i, x[1] + _FAR, 1.0, 1.0)
+        return out
+
+    def _guess_from(self, z0: np.ndarray, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        nlp, sc, S = self._nlp, self.sc, self.settings
+        Zs = np.column_stack([xs, np.vstack([z0[2:], us])])
+        Zs[0] = z0
+        dus = np.diff(Zs[:, 2:], axis=0) / sc.dt
+        Vs = np.column_stack([np.clip(dus, -S.du_max, S.du_max), np.zeros(S.horizon)])
+        w = np.empty(nlp.n_w)
+        w[nlp.idx_z.ravel()] = Zs.ravel()
+        w[nlp.idx_v.ravel()] = Vs.ravel()
+        return w
+
+    def _initial_guess(self, z0: np.ndarray, refs: np.ndarray) -> np.ndarray:
+        """Shifted previous primal, else the external warm start (first solve),
+        else a rate-limited pursuit of the references under the true model."""
+        nlp, sc, S = self._nlp, self.sc, self.settings
+        N = S.horizon
+        if self.w is not None:
+            Zs = self.w[nlp.idx_z]
+            Vs = self.w[nlp.idx_v]
+            shift = 1 + self.plan_age
+            Zs = np.vstack([Zs[shift:], np.repeat(Zs[-1:], shift, axis=0)])
+            Vs = np.vstack([Vs[shift:], np.zeros((shift, 3))])
+            w = np.empty(nlp.n_w)
+            w[nlp.idx_z.ravel()] = Zs.ravel()
+            w[nlp.idx_v.ravel()] = Vs.ravel()
+            w[nlp.idx_z[0]] = z0
+            return w
+        if self.warm is not None:
+            xs, us = self.warm
+            self.warm = None  # seeds the first solve only
+            xs = xs[: N + 1]
+            if us is None or len(us) < len(xs) - 1:
+                us = np.diff(xs, axis=0) / sc.dt - drift_np(xs[:-1], sc.coef)
+            us = np.clip(us[: len(xs) - 1], -sc.u_max, sc.u_max)
+            if len(xs) < N + 1:
+                pad = N + 1 - len(xs)
+                xs = np.vstack([xs, np.repeat(xs[-1:], pad, axis=0)])
+                us = np.vstack([us.reshape(-1, 2), np.zeros((pad, 2))])
+            return self._guess_from(z0, xs, us)
+        xs = [z0[:2]]
+        us = []
+        u = z0[2:].copy()
+        lim = S.du_max * sc.dt
+        for k in range(N):
+            want = (refs[k] - xs[-1]) / sc.dt - drift_np(xs[-1], sc.coef)
+            u = np.clip(u + np.clip(want - u, -lim, lim), -sc.u_max, sc.u_max)
+            us.append(u)
+            xs.append(step_np(xs[-1], u, sc.coef, sc.dt, sc.u_max))
+        return self._guess_from(z0, np.array(xs), np.array(us))
+
+    def _solve(self, w0, p, lbx, ubx) -> tuple[str, np.ndarray | None, Any]:
+        """('ok' | 'inexact' | failure reason, primal, result)."""
+        nlp = self._nlp
+        try:
+            res = nlp.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg,
+                             lam_g0=self.lam_g, lam_x0=self.lam_x)
+        except Exception as exc:  # a CasADi error on one step is a failed solve
+            return f"{exc.__class__.__name__}: {exc}", None, None
+        st = nlp.solver.stats()
+        self.iters.append(int(st.get("iter_count", -1)))
+        w = np.asarray(res["x"]).ravel()
+        if not np.all(np.isfinite(w)):
+            return "non-finite solution", None, None
+        g = np.asarray(res["g"]).ravel()
+        resid = float(np.max(np.abs(g[nlp.eq]), initial=0.0))
+        if st.get("success", False) or st.get("return_status") == "Solved_To_Acceptable_Level":
+            return "ok", w, res
+        # not converged: a dynamically consistent iterate is still a usable plan
+        # (real-time iteration accepts every one; the true model is applied anyway)
+        if self.solver_name == "sqp_rti" or resid < 1e-6:
+            return "inexact", w, res
+        return str(st.get("return_status", "unknown")), None, None
+
+    def _segment_safe(self, x: np.ndarray, u: np.ndarray) -> bool:
+        """Guard: the next segment under the true model keeps the body radius at 5
+        sample points (the closed loop then checks it exactly)."""
+        sc = self.sc
+        if not len(sc.obstacles):
+            return True
+        xn = step_np(x, u, sc.coef, sc.dt, sc.u_max)
+        pts = x + _SAMPLES[:, None] * (xn - x)
+        return float(signed_distance(pts, sc.obstacles).min()) >= sc.body_radius
+
+    def control(self, state: np.ndarray, t: int) -> np.ndarray:
+        nlp, sc, S = self._nlp, self.sc, self.settings
+        x = np.asarray(state, float)
+        z0 = np.concatenate([x, self.u_prev])
+        refs = self._references(x, t)
+        rects = self._select_obstacles(x, refs)
+        p = np.concatenate([sc.coef, rects.ravel(), refs.ravel()])
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        lbx[nlp.idx_z[0]] = ubx[nlp.idx_z[0]] = z0
+        w0 = np.clip(self._initial_guess(z0, refs), lbx, ubx)
+        t0 = time.perf_counter()
+        status, w, res = self._solve(w0, p, lbx, ubx)
+        self.solve_times.append(time.perf_counter() - t0)
+        u = None
+        if w is not None:
+            u_new = w[nlp.idx_z[1, 2:]]
+            if S.safety_check and not self._segment_safe(x, u_new):
+                self.n_unsafe += 1
+                status = "first segment collides"
+            else:
+                u = u_new
+                self.n_inexact += status == "inexact"
+                self.w = w
+                self.lam_g = np.asarray(res["lam_g"]).ravel()
+                self.lam_x = np.asarray(res["lam_x"]).ravel()
+                self.plan_u = w[nlp.idx_z[1:, 2:]]
+                self.plan_age = 0
+                self.fails = 0
+        if u is None:
+            self.n_fail += 1
+            self.fails += 1
+            self.fail_reasons[status] = self.fail_reasons.get(status, 0) + 1
+            self.plan_age += 1
+            if self.plan_u is None or self.plan_age >= len(self.plan_u) or self.fails > S.max_fallback:
+                raise InfeasibleStep(f"MPC solve failed {self.fails}x in a row at step {t} ({status})")
+            u = self.plan_u[self.plan_age]
+            if S.safety_check and not self._segment_safe(x, u):
+                raise InfeasibleStep(f"MPC solve failed at step {t} ({status}) and the shifted plan collides")
+            self.n_fallback += 1
+            self.lam_g[:] = 0.0
+            self.lam_x[:] = 0.0
+        u = np.clip(u, -sc.u_max, sc.u_max)
+        self.u_prev = u.copy()
+        return u
+
+    @property
+    def stats(self) -> dict:
+        """Solver statistics of the current/last rollout (summarised on access)."""
+        ts = np.asarray(self.solve_times) * 1e3
+        has = len(ts) > 0
+        if not self._stats:
+            return {}
+        return dict(self._stats, **{
+            "steps_solved": int(len(ts)),
+            "solve_ms_median": float(np.median(ts)) if has else math.nan,
+            "solve_ms_p90": float(np.percentile(ts, 90)) if has else math.nan,
+            "solve_ms_max": float(ts.max()) if has else math.nan,
+            "solve_ms_total": float(ts.sum()),
+            "iters_mean": float(np.mean(self.iters)) if self.iters else math.nan,
+            "iters_max": int(max(self.iters)) if self.iters else 0,
+            "n_solver_failures": self.n_fail,
+            "n_fallback_steps": self.n_fallback,
+            "n_inexact": self.n_inexact,
+            "n_unsafe_rejected": self.n_unsafe,
+            "n_replans": self.n_replans,
+            "fail_reasons": dict(self.fail_reasons),
+            "solve_times_ms": [round(float(v), 4) for v in ts],
+        })
+
+
+# ---------------------------------------------------------------- planner
+class MPCPlanner:
+    """The MPC System-2 planner (Planner protocol): `MPCPlanner(solver="fatrop"|
+    "ipopt"|"sqp_rti", horizon=20, ...)`, any MPCSettings field as a keyword."""
+
+    name = "MPC"
+
+    def __init__(self, solver: str = "fatrop", loop: LoopSettings | None = None, **settings: Any) -> None:
+        self.solver = solver
+        self.settings = replace(MPCSettings(), **settings)
+        self.loop = loop
+        self.controller = MPCController(solver, self.settings)
+
+    def prepare(self, dt: float = 0.075) -> float:
+        """Build the NLP now (outside any planning clock); returns its build time (s)."""
+        return self.controller.prepare(dt).build_time_s
+
+    def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: Any = None) -> Rollout:
+        """Closed-loop MPC rollout; never raises for a solver failure (status says)."""
+        try:
+            self.prepare(scenario.dt)  # one-off, before the clock of run_closed_loop
+        except Exception as exc:
+            return Rollout(scenario.start[None], np.zeros((0, 2)), "error", f"MPC-{self.solver}",
+                           0.0, {}, f"NLP build failed: {exc.__class__.__name__}: {exc}")
+        return run_closed_loop(self.controller, scenario, budget_s, f"MPC-{self.solver}", warm_start, self.loop)

@@ -1,0 +1,153 @@
+"""The nonlinear MPC System-2 (dualmp.planners.mpc): closed-loop behaviour on
+hand-made scenarios, the model inside the NLP, failure handling.
+
+Every planner here uses jit=False so no C compilation happens in the test run.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualmp.dynamics import Drift, step_np
+from dualmp.geometry import in_bounds, path_clearance
+from dualmp.planners import mpc as mpcmod
+from dualmp.planners.mpc import MPCPlanner, mpc_step_function
+from dualmp.routing import Route
+from dualmp.scenario import Scenario
+
+BOX = np.array([[1.8, 1.8, 3.2, 3.2]])
+# four walls around the goal (0, 0): no way in
+WALLED = np.array([[-1.5, -1.5, 1.5, -1.0], [-1.5, 1.0, 1.5, 1.5],
+                   [-1.5, -1.0, -1.0, 1.0], [1.0, -1.0, 1.5, 1.0]])
+
+
+def scenario(obstacles: np.ndarray, **kw) -> Scenario:
+    return Scenario(bounds=(-10, 10, -10, 10), start=(5, 5), goal=(0, 0), obstacles=obstacles,
+                    drift=Drift("sink", a=0.5, b=0.5, shear=0.2), goal_tol=0.5, **kw)
+
+
+def collision_free(sc: Scenario, states: np.ndarray) -> bool:
+    """Exact swept-disc check, independent of the closed loop's own check."""
+    return bool((path_clearance(states, sc.obstacles) >= sc.body_radius).all()
+                and in_bounds(states, sc.bounds).all())
+
+
+@pytest.fixture(scope="module")
+def planner() -> MPCPlanner:
+    return MPCPlanner("fatrop", jit=False)
+
+
+def test_reaches_goal_around_one_box(planner):
+    sc = scenario(BOX)
+    ro = planner.plan(sc)
+    assert ro.status == "reached", ro.error
+    assert np.linalg.norm(ro.states[-1] - sc.goal) <= sc.goal_tol
+    assert np.allclose(ro.states[0], sc.start)
+    assert collision_free(sc, ro.states)
+    assert ro.steps < 120  # ~7 m at ≈2.4 m/s is ~40 steps; a detour would show
+    st = ro.stats
+    assert st["steps_solved"] == ro.steps and st["n_solver_failures"] == 0
+    assert 0 < st["solve_ms_median"] <= st["solve_ms_p90"]
+    assert st["build_time_s"] > 0
+    # the executed controls respect the box and the rate bound of the NLP
+    assert np.abs(ro.controls).max() <= sc.u_max + 1e-9
+    du = np.diff(np.vstack([np.zeros(2), ro.controls]), axis=0) / sc.dt
+    assert np.abs(du).max() <= planner.settings.du_max + 1e-6
+
+
+def test_ipopt_and_fatrop_solve_the_same_nlp():
+    """Both solvers on the same parametric NLP reach the same first plan."""
+    sc = scenario(BOX)
+    us = []
+    for solver in ("ipopt", "fatrop"):
+        ctl = MPCPlanner(solver, jit=False).controller
+        ctl.reset(sc)
+        us.append(ctl.control(sc.start, 0))
+        assert ctl.n_fail == 0
+        plan = ctl.w[ctl._nlp.idx_z[:, :2]]
+        us.append(plan)
+    assert np.allclose(us[0], us[2], atol=1e-3)
+    assert np.allclose(us[1], us[3], atol=1e-2)
+
+
+def test_goal_walled_off_ends_unreached_without_exception(planner):
+    sc = scenario(WALLED)
+    ro = planner.plan(sc)
+    assert ro.status != "reached"
+    assert ro.status == "infeasible" and "route" in ro.error
+
+
+def test_reference_through_a_wall_is_not_followed(planner, monkeypatch):
+    """With the guidance route forced straight through a wall, the obstacle
+    constraints keep the robot out: it never collides and never reaches."""
+    wall = np.array([[-4.0, 2.2, 8.0, 2.8]])
+    sc = scenario(wall, horizon=150)
+    straight = Route(np.array([[5.0, 5.0], [0.0, 0.0]]), float(np.hypot(5, 5)), 0.45)
+    monkeypatch.setattr(mpcmod, "guidance_route", lambda *a, **k: straight)
+    monkeypatch.setattr(mpcmod.MPCController, "_replan", lambda self, x, t: None)
+    ro = planner.plan(sc)
+    assert ro.status in ("timeout", "stalled", "infeasible"), (ro.status, ro.error)
+    assert collision_free(sc, ro.states)
+    assert ro.states[:, 1].min() > 2.8  # stayed on the start side
+
+
+def test_nlp_dynamics_match_numpy_model():
+    rng = np.random.default_rng(3)
+    dt = 0.075
+    F = mpc_step_function(dt)
+    for regime, kw in [("sink", dict(a=0.5, b=0.7, shear=0.3)), ("rotate_cw", dict(damp=0.4, omega=1.5)),
+                       ("rotate_ccw", dict(damp=0.6, omega=1.1)), ("weak_shear", dict(a=0.4, b=0.8, shear=-0.7))]:
+        coef = Drift(regime, **kw).coefficients()
+        for _ in range(20):
+            z = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-2, 2, 2)])
+            du = rng.uniform(-12, 12, 2)
+            zn = np.asarray(F(z, du, coef)).ravel()
+            u = z[2:] + dt * du  # inside the box, so step_np's clipping is inactive
+            assert np.abs(zn[2:] - u).max() < 1e-12
+            assert np.abs(zn[:2] - step_np(z[:2], u, coef, dt, 3.0)).max() < 1e-9
+
+
+def test_tiny_budget_times_out(planner):
+    ro = planner.plan(scenario(BOX), budget_s=1e-3)
+    assert ro.status == "timeout"
+    assert "budget" in ro.error
+
+
+def test_warm_start_trajectory_seeds_the_first_solve(planner):
+    sc = scenario(BOX)
+    first = planner.plan(sc)
+    ro = planner.plan(sc, warm_start=first.states)  # (T+1, 2) states only
+    assert ro.status == "reached" and collision_free(sc, ro.states)
+    both = planner.plan(sc, warm_start=(first.states, first.controls))
+    assert both.status == "reached"
+    bad = planner.plan(sc, warm_start=np.zeros((5, 3)))
+    assert bad.status == "error" and "warm_start" in bad.error
+
+
+def test_failed_solves_fall_back_to_the_shifted_plan(monkeypatch):
+    planner = MPCPlanner("fatrop", jit=False)
+    ctl = planner.controller
+    real = mpcmod.MPCController._solve
+    calls = {"n": 0}
+
+    def flaky(self, *a):
+        calls["n"] += 1
+        if calls["n"] % 4 == 0:  # every fourth solve "fails"
+            return "forced failure", None, None
+        return real(self, *a)
+
+    monkeypatch.setattr(mpcmod.MPCController, "_solve", flaky)
+    sc = scenario(BOX)
+    ro = planner.plan(sc)
+    assert ro.status == "reached" and collision_free(sc, ro.states)
+    assert ro.stats["n_fallback_steps"] >= 5
+    assert ro.stats["fail_reasons"] == {"forced failure": ro.stats["n_solver_failures"]}
+
+    calls["n"] = 0
+    monkeypatch.setattr(mpcmod.MPCController, "_solve",
+                        lambda self, *a: real(self, *a) if calls.__setitem__("n", calls["n"] + 1) or calls["n"] <= 3
+                        else ("forced failure", None, None))
+    ro = planner.plan(sc)
+    assert ro.status == "infeasible" and "forced failure" in ro.error
+    # the shifted plan carried the robot for max_fallback steps, then it gave up
+    assert ro.steps == 3 + ctl.settings.max_fallback
