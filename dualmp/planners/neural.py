@@ -1,0 +1,289 @@
+"""System-1: the learned policy rolled out under the true dynamics (planner "NN").
+
+Per step: every ``hold`` steps the network proposes a control (previous
+control + Δu, features from ``learning.features.compute_features``) that is
+held; each step the one-step safety filter passes the proposal or replaces it.
+
+Safety filter (paper §Neural S1, DESIGN §6): candidates in tiers
+
+    1. the proposal
+    2. the proposal rotated by ±15°, ±30°, …, ±90°
+    3. the proposal scaled by 0.6 and 0.3
+    4. the proposal rotated by ±105°, …, ±165°, 180°
+    5. the goal-directed control (drift-compensating, obstacle-ignoring)
+    6. zero
+
+each clipped to the control box; a candidate is admissible when its next
+segment keeps the robot disc clear of every rectangle (exact segment–rectangle
+distance ≥ r_body + 1e-9) and its end state lies in the workspace.  The first
+non-empty tier wins; within it the candidate closest to the proposal, ties
+broken by the distance to the goal after the step.  When no candidate is
+admissible the rollout stops ("infeasible").  The whole rollout is verified
+again at the end with ``geometry.path_clearance`` (every segment, exact).
+
+Confidence = ½ (1 − fraction of steps where the filter replaced the proposal)
++ ½ progress, progress = clip(1 − |x_T − g| / |x_0 − g|, 0, 1) (1 when the
+goal is reached): a rollout the filter had to steer constantly, or one that
+stopped far from the goal, is one S1 should not be trusted on.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..geometry import in_bounds, path_clearance, segment_rect_distance
+from ..scenario import Scenario
+from ..learning.features import (compute_features, goal_directed_control, situation_grid, static_dynamics)
+from ..learning.model import S1Policy
+from ..learning.train import load_checkpoint, model_from_checkpoint
+from .base import LoopSettings, Rollout
+
+CLEARANCE_EPS = 1e-9
+_TOKENS = itertools.count()
+
+
+def _tier_angles() -> list[list[float]]:
+    small = [s * a for a in range(15, 91, 15) for s in (1, -1)]
+    large = [s * a for a in range(105, 180, 15) for s in (1, -1)] + [180]
+    return [small, large]
+
+
+class SafetyFilter:
+    """The one-step tiered filter for one scenario (vectorised candidate checks)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.sc = scenario
+        self.rects = scenario.obstacles
+        r = self.rects
+        self.c = 0.5 * (r[:, :2] + r[:, 2:])
+        self.h = 0.5 * (r[:, 2:] - r[:, :2])
+        self.need = scenario.body_radius + CLEARANCE_EPS
+        self.coef = scenario.coef
+        small, large = _tier_angles()
+        def rot(angles: list[float]) -> np.ndarray:
+            a = np.radians(np.asarray(angles, dtype=float))
+            return np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+
+        self.rot_small, self.rot_large = rot(small), rot(large)
+        self.small_deg, self.large_deg = np.abs(small), np.abs(large)
+
+    def point_dist(self, p: np.ndarray) -> np.ndarray:
+        """Unsigned distance (K, M) from points (K, 2) to each rectangle (0 inside)."""
+        q = np.abs(p[:, None, :] - self.c[None]) - self.h[None]
+        return np.sqrt(np.square(np.maximum(q, 0.0)).sum(-1))
+
+    def admissible(self, x: np.ndarray, xn: np.ndarray, dx: np.ndarray | None = None) -> np.ndarray:
+        """(K,) boolean for segments x → xn[k]; dx = point_dist(x[None]) if known."""
+        ok = in_bounds(xn, self.sc.bounds)
+        if len(self.rects) == 0:
+            return ok
+        da = self.point_dist(x[None]) if dx is None else dx
+        db = self.point_dist(xn)
+        L = np.linalg.norm(xn - x[None], axis=1)
+        # 1-Lipschitz bound: dist(segment, R) >= (d(a) + d(b) - L) / 2
+        unsure = ((da + db - L[:, None]) * 0.5 < self.need).any(axis=1) & ok
+        if unsure.any():
+            k = np.flatnonzero(unsure)
+            d = segment_rect_distance(np.repeat(x[None], len(k), 0), xn[k], self.rects).min(axis=1)
+            ok[k] = d >= self.need
+        return ok
+
+    def candidates(self, x: np.ndarray, u: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Candidate controls per tier (the proposal first) and their closeness keys."""
+        sc = self.sc
+        um = sc.u_max
+        t2 = self.rot_small @ u
+        t3 = np.stack([0.6 * u, 0.3 * u])
+        t4 = self.rot_large @ u
+        t5 = goal_directed_control(x, sc.goal, self.coef, um)[None]
+        t6 = np.zeros((1, 2))
+        tiers = [np.clip(t, -um, um) for t in (u[None], t2, t3, t4, t5, t6)]
+        return tiers, [np.linalg.norm(t - u[None], axis=1) for t in tiers]
+
+    def choose(self, x: np.ndarray, u: np.ndarray, next_state) -> np.ndarray | None:
+        """The filtered control for proposal u: u itself when admissible, else the best
+        of the first non-empty tier (None when no candidate is admissible)."""
+        tiers, keys = self.candidates(x, u)
+        allc = np.concatenate(tiers)
+        xn = next_state(x, allc)
+        ok = self.admissible(x, xn)
+        start = 0
+        for t, k in zip(tiers, keys):
+            sl = slice(start, start + len(t))
+            start += len(t)
+            m = ok[sl]
+            if m.any():
+                gd = np.linalg.norm(xn[sl] - self.sc.goal[None], axis=1)
+                score = np.where(m, k + 1e-3 * gd, np.inf)
+                return t[int(np.argmin(score))]
+        return None
+
+
+class NeuralPlanner:
+    """S1 planner: the trained policy, the safety filter, exact verification."""
+
+    name = "NN"
+
+    def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
+                 settings: LoopSettings | None = None, progress_window: int = 240,
+                 progress_distance: float = 0.25) -> None:
+        torch.set_num_threads(1)
+        if isinstance(model, S1Policy):
+            self.model = model.eval()
+        else:
+            self.model = model_from_checkpoint(load_checkpoint(model) if isinstance(model, (str, Path)) else model)
+        self.hold = int(hold or self.model.cfg.hold)
+        self.L = self.model.cfg.context_len
+        self.settings = settings or LoopSettings()
+        self._net = self.model.frozen_delta_u()
+        self.progress_window, self.progress_distance = int(progress_window), float(progress_distance)
+        self.trace: list | None = None  # set to [] to record the run-time features of every query
+        self._token = next(_TOKENS)
+
+    # ------------------------------------------------------------ per scenario
+    def _prepare(self, scenario: Scenario) -> dict:
+        def make() -> dict:
+            with torch.inference_mode():
+                sit = torch.as_tensor(situation_grid(scenario, self.model.cfg.grid_n), dtype=torch.float32)[None]
+                sit_code = self.model.encode_situation(sit)
+            return {
+                "sit_code": sit_code,
+                "goal": scenario.goal[None].astype(float),
+                "coef": scenario.coef[None].astype(float),
+                "static": static_dynamics(scenario)[None].astype(float),
+                "filter": SafetyFilter(scenario),
+            }
+        # keyed by this planner (a process-wide counter): another model must not reuse the code
+        return scenario.cached(f"s1_runtime_{self._token}", make)
+
+    def propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The network's control for the window hist (L, 2): u_prev + Δu (world frame)."""
+        f = compute_features(hist[None], prep["goal"], prep["coef"], prep["static"])
+        if self.trace is not None:
+            self.trace.append(f)
+        with torch.inference_mode():
+            du = self._net(torch.from_numpy(f.ctx.astype(np.float32)), torch.from_numpy(f.dyn.astype(np.float32)),
+                           torch.from_numpy(f.goal.astype(np.float32)), prep["sit_code"])
+        dux, duy = float(du[0, 0]), float(du[0, 1])
+        c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
+        return np.array([u_prev[0] + c * dux - s * duy, u_prev[1] + s * dux + c * duy])
+
+    # ------------------------------------------------------------ rollout
+    def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
+        """Roll the policy out from the scenario's start (``warm_start`` is ignored)."""
+        t0 = time.perf_counter()
+        try:
+            return self._plan(scenario, budget_s, t0)
+        except Exception as exc:  # one broken instance must not stop a batch
+            return Rollout(np.array([scenario.start]), np.zeros((0, 2)), "error", self.name,
+                           time.perf_counter() - t0, {}, f"{exc.__class__.__name__}: {exc}", source="S1",
+                           confidence=0.0)
+
+    def _plan(self, sc: Scenario, budget_s: float, t0: float) -> Rollout:
+        prep = self._prepare(sc)
+        filt: SafetyFilter = prep["filter"]
+        c0, c1, c2, c3, c4, c5 = (float(v) for v in sc.coef)
+        dt, um = float(sc.dt), float(sc.u_max)
+        gx, gy = float(sc.goal[0]), float(sc.goal[1])
+        xmin, xmax, ymin, ymax = sc.bounds
+        tol2 = float(sc.goal_tol) ** 2
+        has_rects = len(filt.rects) > 0
+        need = filt.need
+        tanh, sin, hypot = math.tanh, math.sin, math.hypot
+
+        def next_states(x: np.ndarray, us: np.ndarray) -> np.ndarray:
+            f = np.array([-c0 * tanh(x[0]) + c2 * sin(x[1]) + c3 * x[1], -c1 * tanh(x[1]) + c4 * sin(x[0]) + c5 * x[0]])
+            return x[None] + dt * (np.clip(us, -um, um) + f[None])
+
+        H, L = int(sc.horizon), self.L
+        xs = np.empty((H + 1, 2))
+        us = np.empty((H, 2))
+        xs[0] = sc.start
+        hist = np.repeat(sc.start[None], L, axis=0)
+        x0, x1 = float(sc.start[0]), float(sc.start[1])
+        u_prev = np.zeros(2)
+        ux = uy = 0.0
+        dx = filt.point_dist(sc.start[None]) if has_rects else None
+        status, err = "timeout", f"horizon of {H} steps exhausted"
+        interventions = evals = 0
+        st = self.settings
+        sw, sd = st.stall_window, st.stall_distance
+        pw = self.progress_window
+        best_d, best_t = hypot(x0 - gx, x1 - gy), 0
+        T = 0
+        for t in range(H):
+            if (x0 - gx) ** 2 + (x1 - gy) ** 2 <= tol2:
+                status, err = "reached", ""
+                break
+            if t % self.hold == 0:
+                if time.perf_counter() - t0 > budget_s:
+                    status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded at step {t}"
+                    break
+                up = self.propose(prep, hist, u_prev)
+                ux, uy = min(um, max(-um, up[0])), min(um, max(-um, up[1]))
+                evals += 1
+            # fast path: the held proposal, scalar dynamics and the Lipschitz bound
+            fx = -c0 * tanh(x0) + c2 * sin(x1) + c3 * x1
+            fy = -c1 * tanh(x1) + c4 * sin(x0) + c5 * x0
+            n0, n1 = x0 + dt * (ux + fx), x1 + dt * (uy + fy)
+            ok = xmin <= n0 <= xmax and ymin <= n1 <= ymax
+            db = None
+            if ok and has_rects:
+                xn = np.array([[n0, n1]])
+                db = filt.point_dist(xn)
+                if float(((dx + db) * 0.5).min()) - 0.5 * hypot(n0 - x0, n1 - x1) < need:
+                    ok = bool(filt.admissible(np.array([x0, x1]), xn, dx)[0])
+            if ok:
+                a0, a1 = ux, uy
+            else:
+                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states)
+                interventions += 1
+                if u is None:
+                    status, err = "infeasible", f"no admissible control at step {t}"
+                    break
+                a0, a1 = float(u[0]), float(u[1])
+                n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
+                db = None
+            if has_rects:
+                dx = db if db is not None else filt.point_dist(np.array([[n0, n1]]))
+            x0, x1 = n0, n1
+            us[t, 0], us[t, 1] = a0, a1
+            xs[t + 1, 0], xs[t + 1, 1] = x0, x1
+            T = t + 1
+            hist[:-1] = hist[1:]
+            hist[-1, 0], hist[-1, 1] = x0, x1
+            u_prev = us[t]
+            d = hypot(x0 - gx, x1 - gy)
+            if d < best_d - self.progress_distance:
+                best_d, best_t = d, T
+            if T >= sw and hypot(x0 - xs[T - sw, 0], x1 - xs[T - sw, 1]) < sd:
+                status, err = "stalled", f"moved less than {sd} m in {sw} steps"
+                break
+            if T - best_t >= pw:
+                status, err = "stalled", f"no progress of {self.progress_distance} m toward the goal in {pw} steps"
+                break
+        else:
+            if (x0 - gx) ** 2 + (x1 - gy) ** 2 <= tol2:
+                status, err = "reached", ""
+        states, controls = xs[:T + 1].copy(), us[:T].copy()
+        # exact verification of the whole rollout (independent of the filter's fast path)
+        if T > 0:
+            clear = path_clearance(states, sc.obstacles)
+            inside = in_bounds(states, sc.bounds)
+            bad = np.flatnonzero((clear < sc.body_radius) | ~inside[1:])
+            if len(bad):
+                status, err = "collided", f"verification: segment {int(bad[0])} hits an obstacle or leaves the workspace"
+        d0 = float(np.linalg.norm(sc.start - sc.goal))
+        dT = float(np.linalg.norm(states[-1] - sc.goal))
+        progress = 1.0 if status == "reached" else float(np.clip(1.0 - dT / max(d0, 1e-9), 0.0, 1.0))
+        free = 1.0 - interventions / max(T, 1)
+        conf = 0.5 * free + 0.5 * progress
+        stats = {"net_evals": evals, "interventions": interventions, "intervention_rate": interventions / max(T, 1),
+                 "progress": progress}
+        return Rollout(states, controls, status, self.name, time.perf_counter() - t0, stats, err,
+                       source="S1", confidence=conf)

@@ -1,0 +1,144 @@
+"""S1 planner: the safety filter never admits a colliding segment; rollouts verify."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dualmp.dynamics import Drift, step_np
+from dualmp.geometry import in_bounds, path_clearance, segment_rect_distance
+from dualmp.learning.demos import demos_frame
+from dualmp.learning.model import ModelConfig, S1Policy
+from dualmp.planners.neural import NeuralPlanner, SafetyFilter
+from dualmp.scenario import Scenario
+
+from s1_helpers import DRIFTS, box_scenario, pursuit_demos
+
+
+def _random_scene(seed: int) -> tuple[Scenario, np.ndarray]:
+    """Boxes around a free state x, often close to it (so the filter has work)."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-9.5, 9.5, 2)
+    rects = []
+    for _ in range(rng.integers(1, 7)):
+        c = x + rng.normal(0, 1.0, 2)
+        h = rng.uniform(0.1, 1.5, 2)
+        rects.append([c[0] - h[0], c[1] - h[1], c[0] + h[0], c[1] + h[1]])
+    rects = np.array(rects)
+    sd = segment_rect_distance(x[None], x[None], rects)[0]
+    rects = rects[sd >= 0.26]  # the robot disc must start free
+    sc = Scenario(bounds=(-10, 10, -10, 10), start=x, goal=rng.uniform(-9, 9, 2), obstacles=rects,
+                  drift=DRIFTS[seed % 4])
+    return sc, x
+
+
+def _next(sc):
+    return lambda x, us: step_np(x[None], us, sc.coef, sc.dt, sc.u_max)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 100_000), ux=st.floats(-3, 3), uy=st.floats(-3, 3))
+def test_filter_never_returns_a_colliding_control(seed, ux, uy):
+    sc, x = _random_scene(seed)
+    f = SafetyFilter(sc)
+    u = f.choose(x, np.array([ux, uy]), _next(sc))
+    tiers, _ = f.candidates(x, np.array([ux, uy]))
+    allc = np.concatenate(tiers)
+    xn_all = _next(sc)(x, allc)
+    exact_ok = in_bounds(xn_all, sc.bounds) & (
+        segment_rect_distance(np.repeat(x[None], len(allc), 0), xn_all, sc.obstacles).min(axis=1, initial=np.inf)
+        >= sc.body_radius)
+    if u is None:
+        assert not exact_ok.any()  # "no admissible control" only when none of the candidates is
+        return
+    xn = _next(sc)(x, u[None])
+    assert in_bounds(xn, sc.bounds)[0]
+    assert segment_rect_distance(x[None], xn, sc.obstacles).min(initial=np.inf) >= sc.body_radius
+    assert np.all(np.abs(u) <= sc.u_max)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 100_000))
+def test_fast_admissibility_equals_the_exact_check(seed):
+    sc, x = _random_scene(seed)
+    rng = np.random.default_rng(seed + 1)
+    xn = x[None] + rng.normal(0, 0.4, (64, 2))
+    f = SafetyFilter(sc)
+    exact = in_bounds(xn, sc.bounds) & (
+        segment_rect_distance(np.repeat(x[None], 64, 0), xn, sc.obstacles).min(axis=1, initial=np.inf)
+        >= sc.body_radius + 1e-9)
+    np.testing.assert_array_equal(f.admissible(x, xn), exact)
+
+
+def test_filter_tier_order_prefers_the_prediction_then_small_rotations():
+    # a wall right of the robot: moving +x is blocked, ±15° … are tried first
+    sc = Scenario(bounds=(-10, 10, -10, 10), start=(0, 0), goal=(5, 0), obstacles=[[0.3, -3, 1.0, 3]],
+                  drift=Drift("sink", a=0.0, b=0.0, shear=0.0))
+    f = SafetyFilter(sc)
+    x = np.array([0.0, 0.0])
+    free = f.choose(x, np.array([0.0, 3.0]), _next(sc))  # moving along the wall is admissible as is
+    np.testing.assert_allclose(free, [0.0, 3.0])
+    u = f.choose(x, np.array([3.0, 0.0]), _next(sc))
+    # a step of 0.225·cos θ toward the wall (gap 0.3, radius 0.25) needs cos θ ≤ 0.22: the
+    # smallest admissible rotation in the ±15° grid is ±90°, chosen before any scaling
+    np.testing.assert_allclose(np.abs(u), [0.0, 3.0], atol=1e-12)
+    u = f.choose(x, np.array([1.0, 0.0]), _next(sc))  # slow: 0.075·cos θ ≤ 0.05 from θ ≈ 48°: ±60°
+    assert abs(abs(np.degrees(np.arctan2(u[1], u[0]))) - 60) < 1e-9
+    xn = _next(sc)(x, u[None])
+    assert segment_rect_distance(x[None], xn, sc.obstacles).min() >= sc.body_radius
+
+
+def _random_policy(seed: int) -> S1Policy:
+    torch.manual_seed(seed)
+    m = S1Policy(ModelConfig())
+    with torch.no_grad():
+        m.du_std.fill_(2.0)  # untrained but lively: large random control changes
+    return m
+
+
+def test_rollouts_of_an_untrained_policy_never_collide():
+    """Whatever the network proposes, the filtered rollout stays collision-free and the
+    reported status agrees with an independent check of the returned trajectory."""
+    for i in range(6):
+        sc = box_scenario(i)
+        ro = NeuralPlanner(_random_policy(i)).plan(sc, budget_s=10.0)
+        assert ro.source == "S1" and ro.solver == "NN"
+        assert ro.status in ("reached", "timeout", "stalled", "infeasible"), (ro.status, ro.error)
+        assert len(ro.states) == ro.steps + 1
+        if ro.steps:
+            assert path_clearance(ro.states, sc.obstacles).min() >= sc.body_radius
+            assert in_bounds(ro.states, sc.bounds).all()
+            np.testing.assert_allclose(ro.states[1:], step_np(ro.states[:-1], ro.controls, sc.coef, sc.dt, sc.u_max),
+                                       atol=1e-12)
+        assert 0.0 <= ro.confidence <= 1.0
+        reached = np.linalg.norm(ro.states[-1] - sc.goal) <= sc.goal_tol
+        assert (ro.status == "reached") == reached
+
+
+def test_a_policy_trained_on_demonstrations_reaches_the_goal():
+    """End to end on the training scenarios themselves: a briefly trained policy with
+    the filter solves most of them (the reached ones are strictly verified)."""
+    from dualmp.learning.train import train_model
+
+    df, scs = pursuit_demos(6)
+    ck = train_model(df, scs, {"epochs": 25, "val_fraction": 0.0, "seed": 1})
+    planner = NeuralPlanner(ck)
+    res = [planner.plan(sc) for sc in scs.values()]
+    assert sum(r.status == "reached" for r in res) >= 4, [r.status for r in res]
+    for r, sc in zip(res, scs.values()):
+        if r.status == "reached":
+            assert path_clearance(r.states, sc.obstacles).min() >= sc.body_radius
+            assert r.confidence > 0.5
+
+
+def test_budget_and_demos_frame():
+    sc = box_scenario(0)
+    ro = NeuralPlanner(_random_policy(0)).plan(sc, budget_s=0.0)
+    assert ro.status == "timeout" and ro.steps == 0
+    ro = NeuralPlanner(_random_policy(0)).plan(sc)
+    ro.status = "reached"
+    df = demos_frame(sc, ro, "cbf")
+    assert len(df) == ro.steps and list(df.step) == list(range(ro.steps))
+    np.testing.assert_array_equal(df[["x_next", "y_next"]].to_numpy()[:-1], df[["x", "y"]].to_numpy()[1:])
+    np.testing.assert_array_equal(df[["ux", "uy"]].to_numpy(), ro.controls)
