@@ -13,11 +13,14 @@ validate(config, "workflow/schemas/config.schema.yaml")
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
+include: "workflow/rules/bootstrap.smk"
 include: "workflow/rules/reports.smk"
+include: "workflow/rules/targets.smk"
 
 
 rule all:
     input:
         rules.instances.input,
+        rules.demonstrations.input,
         rules.family_figures.input,
     default_target: True

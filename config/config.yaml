@@ -92,3 +92,11 @@ family_params:
     center_x: [-2.0, 2.0]
     center_y: [-1.8, 1.8]
     opening: [1.0, 1.9]
+
+# System-2 solvers (keys of CBFSettings / MPCSettings in dualmp/planners).
+s2:
+  timeout_s: 60          # wall-clock planning limit per instance
+  bootstrap_shards: 4    # the train set of each (family, teacher) is solved in this many jobs
+  cbf: {}
+  mpc:
+    solver: fatrop

@@ -5,3 +5,5 @@ splits:
   train: {count: 3, seed: 7}
   eval: {count: 3, seed: 8}
   probe: {count: 2, seed: 700}
+s2:
+  bootstrap_shards: 2

@@ -48,6 +48,75 @@ def cmd_show(a: argparse.Namespace) -> None:
     _log(f"wrote {a.out}")
 
 
+# ---------------------------------------------------------------- solve
+def _load_scenarios(path: str, index: int | None, shard_spec: str | None):
+    from .scenario import read_instances
+    from .solve import shard
+
+    scenarios = read_instances(path)
+    if index is not None:
+        if not 0 <= index < len(scenarios):
+            raise CLIError(f"index {index} out of range: {path} holds {len(scenarios)} instances")
+        scenarios = [scenarios[index]]
+    try:
+        return shard(scenarios, shard_spec)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def _write_parquet(df, path: str) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    df.to_parquet(path, index=False, engine="pyarrow", compression="zstd")
+
+
+def cmd_solve(a: argparse.Namespace) -> None:
+    from .solve import make_planner, solve_batch
+    from .torch_setup import single_thread
+
+    single_thread()
+    cfg = cfgmod.load(a.config) if a.config else {}
+    timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
+    scenarios = _load_scenarios(a.instances, a.index, a.shard)
+    try:
+        planner = make_planner(a.planner, cfg, a.model)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(str(exc)) from None
+    if hasattr(planner, "prepare"):
+        t = planner.prepare()
+        _log(f"{a.planner}: one-off solver build {t:.2f} s (not charged to any instance)")
+    results, trajs, _ = solve_batch(planner, scenarios, float(timeout), a.planner, log=_log)
+    _write_parquet(results, a.out)
+    if a.trajectories:
+        _write_parquet(trajs, a.trajectories)
+    _log(f"{a.planner}: {int(results['success'].sum())}/{len(results)} strict successes -> {a.out}")
+
+
+def cmd_demos(a: argparse.Namespace) -> None:
+    """Successful teacher rollouts -> one row per state-control pair."""
+    import pandas as pd
+
+    from .learning.demos import DEMO_COLUMNS
+    from .scenario import read_table
+
+    res = pd.concat([read_table(p, ("instance_id", "success"), "result") for p in a.results], ignore_index=True)
+    trj = pd.concat([read_table(p, ("instance_id", "x", "y", "ux", "uy"), "trajectory") for p in a.trajectories],
+                    ignore_index=True)
+    ok = set(res.loc[res["success"].astype(bool), "instance_id"])
+    frames = []
+    for r in trj[trj["instance_id"].isin(ok)].sort_values("instance_id").itertuples(index=False):
+        x, y = list(r.x), list(r.y)
+        T = len(r.ux)
+        frames.append(pd.DataFrame({
+            "instance_id": r.instance_id, "family": a.family, "teacher": a.teacher,
+            "step": range(T), "x": x[:-1], "y": y[:-1], "ux": list(r.ux), "uy": list(r.uy),
+            "x_next": x[1:], "y_next": y[1:],
+        }, columns=list(DEMO_COLUMNS)))
+    out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(DEMO_COLUMNS))
+    out["step"] = out["step"].astype("int64")
+    _write_parquet(out, a.out)
+    _log(f"demos {a.family}/{a.teacher}: {len(ok)}/{len(res)} successful teacher rollouts, {len(out)} rows -> {a.out}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dualmp", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -64,6 +133,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--index", type=int, default=0)
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_show)
+
+    s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
+    s.add_argument("--instances", required=True)
+    s.add_argument("--planner", required=True, choices=["CBF", "MPC", "NN"])
+    s.add_argument("--model", help="S1 checkpoint (planner NN)")
+    s.add_argument("--index", type=int, help="solve only this instance")
+    s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
+    s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
+    s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
+    s.add_argument("--out", required=True, help="results Parquet")
+    s.add_argument("--trajectories", help="trajectories Parquet")
+    s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
+    s.add_argument("--family", required=True)
+    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"])
+    s.add_argument("--results", nargs="+", required=True)
+    s.add_argument("--trajectories", nargs="+", required=True)
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_demos)
     return p
 
 

@@ -4,6 +4,7 @@ from pathlib import Path
 
 FAMILIES = list(config["families"])
 SPLITS = ["train", "eval", "probe"]
+TEACHERS = {"cbf": "CBF", "mpc": "MPC"}  # teacher wildcard -> S2 planner name
 
 # The CLI reads the same config files Snakemake merged (config.yaml first,
 # then any --configfile overlay), so each step also runs by hand.

@@ -22,11 +22,3 @@ rule instances:
     input:
         expand("data/instances/{family}/{split}.parquet", family=FAMILIES, split=SPLITS),
 
-
-for _fam in FAMILIES:
-
-    rule:
-        name:
-            f"family_{_fam}"
-        input:
-            expand("data/instances/{family}/{split}.parquet", family=[_fam], split=SPLITS),

@@ -59,7 +59,7 @@ definitions:
           keep_start_goal: {type: number, minimum: 0}
           keep_between: {type: number, minimum: 0}
           place_tries: {type: integer, minimum: 1}
-required: [families, splits, max_draws, robot, drift, family_params]
+required: [families, splits, max_draws, robot, drift, family_params, s2]
 properties:
   families:
     type: array
@@ -160,3 +160,16 @@ properties:
               center_x: {$ref: "#/definitions/range"}
               center_y: {$ref: "#/definitions/range"}
               opening: {$ref: "#/definitions/posrange"}
+  s2:
+    type: object
+    additionalProperties: false
+    required: [timeout_s, bootstrap_shards, cbf, mpc]
+    properties:
+      timeout_s: {type: number, exclusiveMinimum: 0}
+      bootstrap_shards: {type: integer, minimum: 1}
+      cbf: {type: object, description: "fields of dualmp.planners.cbf.CBFSettings"}
+      mpc:
+        type: object
+        description: "solver (fatrop | ipopt | sqp_rti) plus fields of dualmp.planners.mpc.MPCSettings"
+        properties:
+          solver: {enum: [fatrop, ipopt, sqp_rti]}

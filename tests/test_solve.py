@@ -1,0 +1,89 @@
+"""Batch solving: one row per instance, failures recorded with their reason."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dualmp.cli import main
+from dualmp.planners.base import Rollout
+from dualmp.solve import RESULT_COLUMNS, make_planner, shard, solve_batch
+
+from conftest import box_scenario
+
+
+class Exploding:
+    name = "BOOM"
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        raise RuntimeError("solver blew up")
+
+
+class Hanging:
+    """Ignores its budget inside one 'solver call' (a C call would not return either)."""
+
+    name = "HANG"
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        end = time.perf_counter() + 30
+        while time.perf_counter() < end:
+            pass
+        return Rollout(sc.start[None], np.zeros((0, 2)), "reached", "HANG")
+
+
+class Liar:
+    """Claims to reach the goal without moving."""
+
+    name = "LIAR"
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        return Rollout(np.stack([sc.start, sc.goal]), np.zeros((1, 2)), "reached", "LIAR")
+
+
+def test_every_failure_is_one_row(monkeypatch):
+    import dualmp.solve as solve
+
+    monkeypatch.setattr(solve, "HARD_GRACE_S", 0.3)
+    scs = [box_scenario(), box_scenario()]
+    scs[1].instance_id = "custom-1"
+    for planner, status, text in ((Exploding(), "error", "solver blew up"),
+                                  (Hanging(), "timeout", "hard wall-clock limit"),
+                                  (Liar(), "reached", "")):
+        res, trj, _ = solve_batch(planner, scs, budget_s=0.2)
+        assert len(res) == 2 and len(trj) == 2
+        assert list(res.columns) == list(RESULT_COLUMNS)
+        assert not res["success"].any(), planner.name  # the liar's jump crosses the box
+        assert (res["status"] == status).all()
+        assert res["error"].str.contains(text).all()
+        assert (res["solved_by"] == "none").all()
+
+
+def test_shard_partitions():
+    items = list(range(10))
+    parts = [shard(items, f"{k}/3") for k in range(3)]
+    assert sorted(sum(parts, [])) == items
+    with pytest.raises(ValueError, match="0 <= k < n"):
+        shard(items, "3/3")
+
+
+def test_unknown_setting_is_named():
+    with pytest.raises(ValueError, match=r"s2.cbf.lookahed"):
+        make_planner("CBF", {"s2": {"cbf": {"lookahed": 1.0}}})
+
+
+def test_solve_cli_writes_one_row_per_instance(tmp_path, root):
+    from dualmp.scenario import write_instances
+
+    inst = tmp_path / "i.parquet"
+    scs = [box_scenario(), box_scenario((-3, -3, -2, -2))]
+    scs[1].instance_id = "custom-1"
+    write_instances(scs, inst)
+    out, trj = tmp_path / "r.parquet", tmp_path / "t.parquet"
+    assert main(["solve", "--instances", str(inst), "--planner", "CBF", "--config", str(root / "config/config.yaml"),
+                 "--out", str(out), "--trajectories", str(trj)]) == 0
+    res, tr = pd.read_parquet(out), pd.read_parquet(trj)
+    assert list(res["instance_id"]) == ["custom", "custom-1"] and list(tr["instance_id"]) == ["custom", "custom-1"]
+    assert res["success"].all() and (res["solved_by"] == "S2").all()
+    assert all(len(x) == len(u) + 1 for x, u in zip(tr["x"], tr["ux"]))
