@@ -117,6 +117,18 @@ def cmd_demos(a: argparse.Namespace) -> None:
     _log(f"demos {a.family}/{a.teacher}: {len(ok)}/{len(res)} successful teacher rollouts, {len(out)} rows -> {a.out}")
 
 
+# ---------------------------------------------------------------- bench
+def cmd_bench(a: argparse.Namespace) -> None:
+    from .torch_setup import single_thread
+
+    single_thread()
+    cfg = cfgmod.load(a.config)
+    if a.what == "s2":
+        from .bench import run_s2
+
+        run_s2(a, cfg, log=_log)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dualmp", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -153,6 +165,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectories", nargs="+", required=True)
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_demos)
+
+    s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers side by side")
+    s.add_argument("what", choices=["s2"])
+    s.add_argument("--config", nargs="+", default=["config/config.yaml"])
+    s.add_argument("--instances-dir", default="data/instances")
+    s.add_argument("--families", nargs="+")
+    s.add_argument("--n", type=int, default=20, help="eval instances per family")
+    s.add_argument("--variants", nargs="+", default=["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"])
+    s.add_argument("--timeout", type=float, default=60.0)
+    s.add_argument("--out", default="reports/bench/s2.md")
+    s.set_defaults(func=cmd_bench)
     return p
 
 

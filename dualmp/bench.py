@@ -1,0 +1,125 @@
+"""Benchmarks (not tests): measured side by side in one run, medians and p90s.
+
+`dualmp bench s2` runs the CBF and each MPC solver option over the first N
+eval instances of every family and writes `reports/bench/s2.md` with the
+config used and the paper's numbers beside ours.
+"""
+from __future__ import annotations
+
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .scenario import read_instances
+from .solve import make_planner, solve_one
+from .metrics import verify
+
+# Paper Table 3 (success %, mean planning ms) for the S2 rows.
+PAPER_S2 = {
+    "CBF": {"success": dict(LS=96.0, DC=94.0, SW=59.7, MB=65.0, LSM=98.2, BT=78.8),
+            "ms": dict(LS=121, DC=234, SW=934, MB=961, LSM=1258, BT=437)},
+    "MPC": {"success": dict(LS=98.2, DC=94.0, SW=77.5, MB=69.5, LSM=76.2, BT=93.2),
+            "ms": dict(LS=3439, DC=3688, SW=4886, MB=6140, LSM=12316, BT=3781)},
+}
+
+
+# Where each planner's stats keep its per-step solver time (median, p90), in ms.
+_STEP_KEYS = (("solve_ms_median", "solve_ms_p90"), ("qp_median_ms", "qp_p90_ms"))
+
+
+def _step_times(stats: dict) -> tuple[float, float]:
+    """Median and p90 per-step solver time (ms) of one rollout, whatever the planner."""
+    for med, p90 in _STEP_KEYS:
+        if med in stats:
+            return float(stats[med]), float(stats[p90])
+    return math.nan, math.nan
+
+
+def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, variants: list[str],
+             budget_s: float, log=print) -> pd.DataFrame:
+    """One row per (variant, instance): strict success, planning ms, per-step solve ms."""
+    rows = []
+    for fam in families:
+        scs = read_instances(instances_dir / fam / "eval.parquet")[:n]
+        for var in variants:
+            name, _, solver = var.partition("-")
+            vcfg = {**cfg, "s2": {**cfg.get("s2", {})}}
+            if name == "MPC":
+                vcfg["s2"]["mpc"] = {**cfg["s2"].get("mpc", {}), "solver": solver}
+            planner = make_planner(name, vcfg)
+            build = planner.prepare() if hasattr(planner, "prepare") else 0.0
+            for sc in scs:
+                ro = solve_one(planner, sc, budget_s)
+                med, p90 = _step_times(ro.stats)
+                rows.append({
+                    "family": fam, "variant": var, "instance_id": sc.instance_id,
+                    "success": bool(verify(sc, ro.states).success), "status": ro.status,
+                    "runtime_ms": 1e3 * ro.wall_time_s, "steps": ro.steps,
+                    "step_median_ms": med, "step_p90_ms": p90,
+                    "build_s": build,
+                })
+            d = pd.DataFrame([r for r in rows if r["family"] == fam and r["variant"] == var])
+            log(f"{fam} {var}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.0f} ms")
+    return pd.DataFrame(rows)
+
+
+def summarise_s2(df: pd.DataFrame) -> pd.DataFrame:
+    g = df.groupby(["variant", "family"], sort=False)
+    out = g.agg(n=("success", "size"), success=("success", "mean"),
+                mean_ms=("runtime_ms", "mean"), p90_ms=("runtime_ms", lambda v: np.percentile(v, 90)),
+                step_median_ms=("step_median_ms", "median"), step_p90_ms=("step_p90_ms", "median"),
+                build_s=("build_s", "max")).reset_index()
+    out["success"] *= 100
+    paper = out.apply(lambda r: PAPER_S2[r.variant.split("-")[0]], axis=1)
+    out["paper_success"] = [p["success"][f] for p, f in zip(paper, out.family)]
+    out["paper_ms"] = [p["ms"][f] for p, f in zip(paper, out.family)]
+    out["target_ms"] = [p["ms"][f] / (10 if v.startswith("MPC") else 1) for p, f, v in zip(paper, out.family, out.variant)]
+    return out
+
+
+def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: float) -> None:
+    s = summarise_s2(df)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# System-2 benchmark (`dualmp bench s2`)",
+        "",
+        f"{n} eval instances per family (the first {n} of `data/instances/{{family}}/eval.parquet`), "
+        f"every variant on the same instances in one run, one thread, on {platform.machine()} "
+        f"({platform.processor() or 'cpu'}), Python {platform.python_version()}. Wall time {wall_s / 60:.1f} min.",
+        "Success is the strict check (`metrics.verify`: swept disc on every segment, workspace, goal "
+        "tolerance, horizon). Planning time is the closed-loop wall time per instance; the one-off NLP build "
+        "(`build_s`) is excluded. Per-step times: median over instances of each instance's median / p90 "
+        "solver time per step.",
+        "",
+        "Targets (issue): CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
+        "",
+        "| variant | family | n | success % | paper % | mean ms | p90 ms | target ms | paper ms | step median ms | step p90 ms | build s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in s.itertuples(index=False):
+        ok_s = "✓" if r.success >= r.paper_success else "✗"
+        ok_t = "✓" if r.mean_ms <= r.target_ms else "✗"
+        lines.append(
+            f"| {r.variant} | {r.family} | {r.n} | {r.success:.1f} {ok_s} | {r.paper_success:.1f} | "
+            f"{r.mean_ms:.0f} {ok_t} | {r.p90_ms:.0f} | {r.target_ms:.0f} | {r.paper_ms:.0f} | "
+            f"{r.step_median_ms:.2f} | {r.step_p90_ms:.2f} | {r.build_s:.2f} |")
+    fails = df[~df.success].groupby(["variant", "family", "status"]).size()
+    lines += ["", "## Failures by status", "", "| variant | family | status | count |", "| --- | --- | --- | --- |"]
+    lines += [f"| {v} | {f} | {st} | {c} |" for (v, f, st), c in fails.items()]
+    import yaml
+
+    lines += ["", "## Config used (`s2` section)", "", "```yaml", yaml.safe_dump(cfg.get("s2", {}), sort_keys=True).strip(), "```", ""]
+    out.write_text("\n".join(lines))
+    df.to_csv(out.with_suffix(".csv"), index=False)
+
+
+def run_s2(args, cfg: dict, log=print) -> None:
+    t0 = time.perf_counter()
+    fams = args.families or list(cfg["families"])
+    df = bench_s2(Path(args.instances_dir), fams, args.n, cfg, args.variants, args.timeout, log)
+    write_s2_report(df, Path(args.out), cfg, args.n, time.perf_counter() - t0)
+    log(f"wrote {args.out}")
