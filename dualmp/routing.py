@@ -3,8 +3,8 @@
 The free space of a disc of radius c among rectangles is the complement of
 rounded rectangles (Minkowski sums).  Its shortest paths are straight segments
 tangent to the rounded corners, so we search a visibility graph whose nodes
-lie on arcs just outside each rounded corner (spacing 15°, radius c/cos 7.5°,
-so chords between neighbours keep clearance c).  Every edge is checked with
+are the vertices of polygons circumscribing each rounded corner (edges tangent
+every 15°, so edges between neighbours keep clearance c).  Every edge is checked with
 the exact segment–rectangle distance, so each returned path is truly
 collision-free, and its length exceeds the true shortest by at most the chord
 error on the arcs (< 0.6 % of the arc part).  This replaces the octile grid
@@ -31,21 +31,33 @@ class Route:
 
 
 def _corner_nodes(rects: np.ndarray, clearance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points on circumscribing arcs around the exterior of every rectangle corner,
-    and their unit radial directions (from the corner)."""
+    """Vertices of a polygon circumscribing the rounded exterior quarter of every
+    rectangle corner, and their unit radial directions (from the corner).
+
+    The polygon's edges touch the circle of radius c at 0°, 15°, …, 90° of the
+    quarter: its inner vertices lie at 7.5° + 15°·k and radius c/cos 7.5°, its two
+    end vertices at 0° and 90° and radius c, i.e. on the lines offset by c from
+    the rectangle's sides.  End vertices at radius c (not c/cos 7.5°) keep
+    corridors of width just above 2c passable: nodes pushed out to c/cos 7.5°
+    would sit closer than c to a neighbour across such a corridor and be dropped.
+    """
     if len(rects) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2))
-    k = int(round((math.pi / 2) / ARC_STEP)) + 1
-    R = clearance / math.cos(ARC_STEP / 2) * (1 + 1e-6) + 1e-9
+    n_inner = int(round((math.pi / 2) / ARC_STEP))
+    grow = 1 + 1e-6  # a hair outside, so that every polygon edge keeps clearance c exactly
+    R = clearance / math.cos(ARC_STEP / 2) * grow + 1e-9
+    r_end = clearance * grow + 1e-9
+    offs = np.concatenate([[0.0], ARC_STEP * (np.arange(n_inner) + 0.5), [math.pi / 2]])
+    radii = np.concatenate([[r_end], np.full(n_inner, R), [r_end]])
     # corners and the start angle of their exterior quarter
     corners = [((0, 1), math.pi), ((2, 1), 1.5 * math.pi), ((2, 3), 0.0), ((0, 3), 0.5 * math.pi)]
     pts, rad = [], []
     for (ix, iy), a0 in corners:
-        ang = a0 + np.linspace(0.0, math.pi / 2, k)
+        ang = a0 + offs
         unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         c = rects[:, [ix, iy]]  # (M, 2)
-        pts.append((c[:, None, :] + R * unit[None]).reshape(-1, 2))
-        rad.append(np.broadcast_to(unit[None], (len(rects), k, 2)).reshape(-1, 2))
+        pts.append((c[:, None, :] + (radii[:, None] * unit)[None]).reshape(-1, 2))
+        rad.append(np.broadcast_to(unit[None], (len(rects), len(offs), 2)).reshape(-1, 2))
     return np.concatenate(pts), np.concatenate(rad)
 
 
