@@ -14,6 +14,7 @@ validate(config, "workflow/schemas/config.schema.yaml")
 include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"
+include: "workflow/rules/models.smk"
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
 
@@ -22,5 +23,6 @@ rule all:
     input:
         rules.instances.input,
         rules.demonstrations.input,
+        rules.base_models.input,
         rules.family_figures.input,
     default_target: True

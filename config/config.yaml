@@ -100,3 +100,11 @@ s2:
   cbf: {}
   mpc:
     solver: fatrop
+
+# System-1 neural policy (keys of dualmp.learning.train.DEFAULT_TRAIN_CONFIG).
+s1:
+  train:
+    epochs: 35
+    lr: 1.0e-3
+    batch_size: 64
+    seed: 7

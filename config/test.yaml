@@ -7,3 +7,6 @@ splits:
   probe: {count: 2, seed: 700}
 s2:
   bootstrap_shards: 2
+s1:
+  train:
+    epochs: 2

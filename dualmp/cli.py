@@ -117,6 +117,34 @@ def cmd_demos(a: argparse.Namespace) -> None:
     _log(f"demos {a.family}/{a.teacher}: {len(ok)}/{len(res)} successful teacher rollouts, {len(out)} rows -> {a.out}")
 
 
+# ---------------------------------------------------------------- train
+def cmd_train(a: argparse.Namespace) -> None:
+    import pandas as pd
+
+    from .learning.demos import DEMO_COLUMNS
+    from .learning.train import save_checkpoint, train_model
+    from .scenario import read_instances, read_table
+    from .torch_setup import single_thread
+
+    single_thread()
+    cfg = cfgmod.load(a.config)
+    demos = read_table(a.demos, DEMO_COLUMNS, "demonstration")
+    if demos.empty:
+        raise CLIError(f"demonstration file {a.demos} has no rows: the teacher solved no training instance")
+    scenarios = {s.instance_id: s for s in read_instances(a.instances)}
+    unknown = sorted(set(demos["instance_id"]) - set(scenarios))
+    if unknown:
+        raise CLIError(f"{a.demos} refers to instances missing from {a.instances}: {', '.join(unknown[:5])}")
+    t0 = time.perf_counter()
+    try:
+        ckpt = train_model(demos, scenarios, cfg["s1"]["train"], log_csv=a.log_csv)
+    except KeyError as exc:
+        raise CLIError(f"config key 's1.train': {exc.args[0]}") from None
+    save_checkpoint(ckpt, a.out)
+    _log(f"trained S1 on {len(demos)} rows of {demos['instance_id'].nunique()} demonstrations in "
+         f"{time.perf_counter() - t0:.1f} s -> {a.out}")
+
+
 # ---------------------------------------------------------------- bench
 def cmd_bench(a: argparse.Namespace) -> None:
     from .torch_setup import single_thread
@@ -165,6 +193,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectories", nargs="+", required=True)
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_demos)
+
+    s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations")
+    s.add_argument("--demos", required=True)
+    s.add_argument("--instances", required=True, help="the instance file the demonstrations were solved on")
+    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--out", required=True, help="checkpoint (.pt)")
+    s.add_argument("--log-csv", help="per-epoch loss terms")
+    s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers side by side")
     s.add_argument("what", choices=["s2"])

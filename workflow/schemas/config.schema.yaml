@@ -59,7 +59,7 @@ definitions:
           keep_start_goal: {type: number, minimum: 0}
           keep_between: {type: number, minimum: 0}
           place_tries: {type: integer, minimum: 1}
-required: [families, splits, max_draws, robot, drift, family_params, s2]
+required: [families, splits, max_draws, robot, drift, family_params, s2, s1]
 properties:
   families:
     type: array
@@ -173,3 +173,16 @@ properties:
         description: "solver (fatrop | ipopt | sqp_rti) plus fields of dualmp.planners.mpc.MPCSettings"
         properties:
           solver: {enum: [fatrop, ipopt, sqp_rti]}
+  s1:
+    type: object
+    additionalProperties: false
+    required: [train]
+    properties:
+      train:
+        type: object
+        description: "options of dualmp.learning.train.DEFAULT_TRAIN_CONFIG (epochs, lr, weights, ...)"
+        properties:
+          epochs: {type: integer, minimum: 1}
+          lr: {type: number, exclusiveMinimum: 0}
+          batch_size: {type: integer, minimum: 1}
+          seed: {type: integer, minimum: 0}

@@ -1,0 +1,24 @@
+# Stage 3: S1 base models, one per (family, teacher).
+
+
+rule train_base:
+    input:
+        demos="data/demos/{family}/{teacher}.parquet",
+        instances="data/instances/{family}/train.parquet",
+    output:
+        model="data/models/{family}/{teacher}/base.pt",
+        log_csv="data/models/{family}/{teacher}/base_training.csv",
+    params:
+        train_cfg=canon(config["s1"]["train"]),  # rerun trigger
+    log:
+        "logs/models/{family}/{teacher}/base.log",
+    benchmark:
+        "benchmarks/models/{family}/{teacher}/base.tsv"
+    shell:
+        "dualmp train --demos {input.demos} --instances {input.instances} --config {CONFIGFILES} "
+        "--out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
+
+
+rule base_models:
+    input:
+        expand("data/models/{family}/{teacher}/base.pt", family=FAMILIES, teacher=TEACHERS),
