@@ -10,8 +10,9 @@ from dualmp.dynamics import Drift, step_np
 from dualmp.geometry import in_bounds, path_clearance, signed_distance
 from dualmp.planners.base import STATUSES
 from dualmp.planners.cbf import (
-    CBFController, CBFPlanner, CBFSettings, bench_cbf, distance_h, superellipse_axes, superellipse_h,
+    CBFController, CBFPlanner, CBFSettings, bench_cbf, cbf_route, distance_h, superellipse_axes, superellipse_h,
 )
+from dualmp.routing import guidance_route
 from dualmp.scenario import Scenario
 
 SINK = Drift("sink", a=0.5, b=0.5, shear=0.2)
@@ -76,6 +77,22 @@ def test_drift_beyond_actuation_is_handled_in_closed_loop() -> None:
     assert ro.status in STATUSES and ro.status != "error", ro.error
     assert ro.status == "collided"  # physically unavoidable: no control can stop in time
     assert ro.stats["fallbacks"] >= 1
+
+
+def test_goal_next_to_a_wall_keeps_full_route_clearance() -> None:
+    # the goal is 0.3 from a wall: guidance_route narrows everything to ~0.255,
+    # cbf_route anchors the goal end instead and keeps 0.45 elsewhere
+    sc = _scenario([[0.3, -2.0, 0.8, 2.0], [2.0, 2.0, 3.0, 3.0]])
+    narrowed = guidance_route(sc)
+    assert narrowed is not None and narrowed.clearance < 0.3
+    pts, clearance = cbf_route(sc)
+    assert clearance == pytest.approx(0.45)
+    np.testing.assert_allclose(pts[0], sc.start)
+    np.testing.assert_allclose(pts[-1], sc.goal)
+    assert path_clearance(pts[1:-1], sc.obstacles).min() >= 0.45 - 1e-9  # the anchored part
+    ro = CBFPlanner().plan(sc)
+    assert ro.status == "reached" and _strictly_ok(sc, ro.states)
+    assert ro.stats["margin"] == pytest.approx(0.20)
 
 
 def test_tiny_budget_times_out() -> None:

@@ -16,9 +16,21 @@ reset we scale its semi-axes where needed so that it contains the rectangle
 grown by r_body (checked on the rounded corners), so a feasible QP step keeps
 the exact swept-disc distance ≥ r_body — the strict success check.  The
 continuous form ∇h·(f + u) + γ·h ≥ 0 keeps the guarantee for γ·dt ≤ 1.
+The QP is also recursively feasible wherever the drift can be cancelled
+(|f_i| ≤ u_max): u = −f keeps every h and the position unchanged.  So an
+infeasible QP means the drift overpowers the actuators (weak shear far from
+y = 0) or the state already left the safe set (a previous fallback).
 
-u_ref tracks a look-ahead point on the visibility-graph guidance route
-(routing.guidance_route), screened for a clear line of sight, at the largest
+Default barrier: the exact signed distance minus (r_body + margin), not the
+authors' superellipse.  Its safe set is exactly the free space of the guidance
+route (the same rounded rectangles), so narrow gaps the route passes are open
+to the filter too; the superellipse closed some of them (stalls in MB, DC; see
+docs/cbf.md).  The margin (0.20) shrinks where
+the route had to narrow its clearance or the start is closer to a wall.
+
+u_ref tracks a look-ahead point (1.4 m) on the visibility-graph guidance route
+(routing.guidance_route; `cbf_route` anchors the ends when the goal or start
+lies closer to a wall than the route clearance), screened for a clear line of sight, at the largest
 speed that the box bounds allow after compensating the known drift.
 
 Fallback when the QP is infeasible or the solver fails: a slack-relaxed QP
@@ -39,6 +51,7 @@ import qpsolvers
 
 from ..dynamics import drift_np
 from ..geometry import in_bounds, path_clearance, segment_rect_distance, signed_distance
+from ..metrics import verify
 from ..routing import arc_lengths, guidance_route, point_at, shortest_path
 from ..scenario import Scenario
 from .base import Rollout, run_closed_loop
@@ -48,7 +61,7 @@ from .base import Rollout, run_closed_loop
 class CBFSettings:
     """Knobs of the CBF-QP; defaults are the authors' (DESIGN §6) unless noted."""
 
-    barrier: str = "superellipse"  # "superellipse" (authors) or "distance" (exact signed distance)
+    barrier: str = "distance"  # "distance" (exact signed distance; ours) or "superellipse" (authors)
     exponent: float = 10.0  # superellipse exponent p
     margin: float = 0.20  # inflation beyond the body radius
     adapt_margin: bool = True  # shrink the margin where the guidance route had to (narrow gaps)
@@ -236,16 +249,22 @@ class CBFController:
     def _target(self, x: np.ndarray) -> np.ndarray:
         """Look-ahead route point, shortened until the line of sight is clear."""
         self.s = self._progress(x)
-        fr = np.array([1.0, 0.7, 0.5, 0.3, 0.15, 0.0])
+        fr = np.array([1.0, 0.7, 0.5, 0.3, 0.15, 0.08])
         cands = point_at(self.route, self.s + self.settings.lookahead * fr, self.cum)
         if len(self.rects) == 0:
             return cands[0]
-        d = segment_rect_distance(np.repeat(x[None], len(cands), 0), cands, self.rects).min(axis=1)
-        ok = d >= self.r + 0.5 * self.margin
-        if ok.any():
-            return cands[int(np.argmax(ok))]
-        ok = d >= self.r
-        return cands[int(np.argmax(ok))] if ok.any() else cands[-1]
+        # a segment of length ≤ lookahead from x cannot come nearer than sd(x) − lookahead
+        near = signed_distance(x[None], self.rects)[0] < self.settings.lookahead + self.r + self.margin
+        if not near.any():
+            return cands[0]
+        d = segment_rect_distance(np.repeat(x[None], len(cands), 0), cands, self.rects[near]).min(axis=1)
+        # tiers: a clear line for the disc; else (hugging a corner of a tight route,
+        # where every chord dips below r) any line that does not cross an obstacle
+        for need in (self.r + 0.5 * self.margin, 0.5 * self.r, 1e-9):
+            ok = d >= need
+            if ok.any():
+                return cands[int(np.argmax(ok))]
+        return cands[-1]
 
     def nominal(self, x: np.ndarray, f: np.ndarray) -> np.ndarray:
         """u_ref: head for the target at the largest admissible speed, drift compensated."""
@@ -268,7 +287,6 @@ class CBFController:
             return np.clip(min(self.settings.speed, hi_a) * d - f, -self.umax, self.umax)
         # the drift overpowers the actuators along d: push as hard as possible along d
         return self.umax * np.where(np.abs(d) > 1e-9, np.sign(d), 0.0)
-
     # ------------------------------------------------------------ constraints
     def constraints(self, x: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """Rows A u ≥ b that can bind for some u in the box (others are dropped:
@@ -419,42 +437,20 @@ class CBFPlanner:
 
 
 # ---------------------------------------------------------------- benchmark
-def _strict_check(scenario: Scenario, states: np.ndarray) -> dict:
-    """Strict success (DESIGN §4) via dualmp.metrics.verify when present, else the same
-    rule here: every swept segment ≥ r_body from every rectangle, all vertices in the
-    workspace, final state within goal_tol, within the horizon."""
-    try:
-        from ..metrics import verify  # type: ignore[attr-defined]
-    except ImportError:
-        verify = None
-    if verify is not None:
-        v = verify(scenario, states)
-        if isinstance(v, dict):
-            return v
-        return {"success": bool(getattr(v, "success", v)),
-                "collision_free": bool(getattr(v, "collision_free", math.nan)),
-                "reached_goal": bool(getattr(v, "reached_goal", math.nan)),
-                "min_clearance": float(getattr(v, "min_clearance", math.nan))}
-    clear = path_clearance(states, scenario.obstacles)
-    cmin = float(clear.min()) if len(clear) else math.inf
-    free = bool(cmin >= scenario.body_radius and in_bounds(states, scenario.bounds).all())
-    reached = bool(np.linalg.norm(states[-1] - scenario.goal) <= scenario.goal_tol and len(states) - 1 <= scenario.horizon)
-    return {"success": free and reached, "collision_free": free, "reached_goal": reached, "min_clearance": cmin}
-
-
 def bench_cbf(scenarios: list[Scenario], settings: CBFSettings | None = None, budget_s: float = 60.0) -> pd.DataFrame:
-    """One row per instance: strict success, planning time, per-step QP times, fallbacks."""
+    """One row per instance: strict success (metrics.verify), planning time, per-step
+    QP times, fallbacks.  A benchmark, not a test: timings depend on the machine."""
     planner = CBFPlanner(settings)
     rows = []
     for sc in scenarios:
         ro = planner.plan(sc, budget_s=budget_s)
-        chk = _strict_check(sc, ro.states)
+        chk = verify(sc, ro.states)
         s = ro.stats
         rows.append({
             "instance_id": sc.instance_id, "family": sc.family, "regime": sc.drift.regime,
-            "success": bool(chk["success"]), "status": ro.status,
-            "reached_goal": chk.get("reached_goal"), "collision_free": chk.get("collision_free"),
-            "min_clearance": chk.get("min_clearance"),
+            "success": bool(chk.success), "status": ro.status,
+            "reached_goal": chk.reached_goal, "collision_free": chk.collision_free,
+            "min_clearance": chk.min_clearance, "path_length": chk.path_length,
             "runtime_ms": 1e3 * ro.wall_time_s, "steps": ro.steps,
             "qp_median_ms": s.get("qp_median_ms"), "qp_p90_ms": s.get("qp_p90_ms"),
             "step_median_ms": s.get("step_median_ms"), "step_p90_ms": s.get("step_p90_ms"),
