@@ -49,9 +49,9 @@ def test_reaches_goal_around_one_box(planner):
     assert st["steps_solved"] == ro.steps and st["n_solver_failures"] == 0
     assert 0 < st["solve_ms_median"] <= st["solve_ms_p90"]
     assert st["build_time_s"] > 0
-    # the executed controls respect the box and the rate bound of the NLP
+    # the executed controls respect the box and, after the free first one, the rate bound
     assert np.abs(ro.controls).max() <= sc.u_max + 1e-9
-    du = np.diff(np.vstack([np.zeros(2), ro.controls]), axis=0) / sc.dt
+    du = np.diff(ro.controls, axis=0) / sc.dt
     assert np.abs(du).max() <= planner.settings.du_max + 1e-6
 
 
@@ -128,11 +128,9 @@ def test_failed_solves_fall_back_to_the_shifted_plan(monkeypatch):
     planner = MPCPlanner("fatrop", jit=False)
     ctl = planner.controller
     real = mpcmod.MPCController._solve
-    calls = {"n": 0}
 
     def flaky(self, *a):
-        calls["n"] += 1
-        if calls["n"] % 4 == 0:  # every fourth solve "fails"
+        if len(self.solve_times) % 4 == 3:  # every fourth step both solves "fail"
             return "forced failure", None, None
         return real(self, *a)
 
@@ -140,14 +138,34 @@ def test_failed_solves_fall_back_to_the_shifted_plan(monkeypatch):
     sc = scenario(BOX)
     ro = planner.plan(sc)
     assert ro.status == "reached" and collision_free(sc, ro.states)
-    assert ro.stats["n_fallback_steps"] >= 5
+    assert ro.stats["n_fallback_steps"] >= 5 and ro.stats["n_rescued"] == 0
     assert ro.stats["fail_reasons"] == {"forced failure": ro.stats["n_solver_failures"]}
 
-    calls["n"] = 0
     monkeypatch.setattr(mpcmod.MPCController, "_solve",
-                        lambda self, *a: real(self, *a) if calls.__setitem__("n", calls["n"] + 1) or calls["n"] <= 3
-                        else ("forced failure", None, None))
+                        lambda self, *a: real(self, *a) if len(self.solve_times) < 3 else ("forced failure", None, None))
     ro = planner.plan(sc)
     assert ro.status == "infeasible" and "forced failure" in ro.error
     # the shifted plan carried the robot for max_fallback steps, then it gave up
     assert ro.steps == 3 + ctl.settings.max_fallback
+
+
+def test_a_failed_solve_is_rescued_without_the_rate_bound(monkeypatch):
+    """The first solve of a step fails; the re-solve with the rate bound lifted
+    (the bound is the MPC's, not the robot's) supplies the control."""
+    planner = MPCPlanner("fatrop", jit=False)
+    real = mpcmod.MPCController._solve
+    seen: list[float] = []
+
+    def first_fails(self, w0, p, lbx, ubx):
+        seen.append(float(ubx[self._nlp.idx_v[1, 0]]))
+        if len(seen) % 2 == 1:
+            return "forced failure", None, None
+        return real(self, w0, p, lbx, ubx)
+
+    monkeypatch.setattr(mpcmod.MPCController, "_solve", first_fails)
+    sc = scenario(BOX)
+    ro = planner.plan(sc)
+    assert ro.status == "reached" and collision_free(sc, ro.states)
+    assert ro.stats["n_rescued"] == ro.steps and ro.stats["n_fallback_steps"] == 0
+    assert seen[0::2] == [planner.settings.du_max] * ro.steps
+    assert seen[1::2] == [planner.settings.rescue_du_max] * ro.steps

@@ -31,7 +31,7 @@ reported separately as `build_time_s`.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 import hashlib
 import inspect
 import math
@@ -82,9 +82,13 @@ class MPCSettings:
     tol: float = 1.0e-4
     mu_init: float = 1.0e-2
     rti_iters: int = 1  # SQP iterations per step for "sqp_rti"
+    rti_qpsol: str = "qrqp"  # QP solver of "sqp_rti": qrqp | hpipm | osqp
     max_fallback: int = 10  # consecutive failed solves tolerated (shifted plan)
+    rescue_du_max: float = 80.0  # (ours) re-solve a failed step with this rate bound (2·u_max/dt: none)
     safety_check: bool = True  # (ours) reject a first control whose next segment collides
-    jit: bool = False  # compile the NLP functions with the system C compiler
+    # compile the NLP functions with the system C compiler (cached on disk, see
+    # build_nlp); DUALMP_MPC_JIT=0 turns the default off (e.g. for quick tests)
+    jit: bool = field(default_factory=lambda: os.environ.get("DUALMP_MPC_JIT", "1") != "0")
 
 
 # ---------------------------------------------------------------- NLP build
@@ -157,11 +161,17 @@ def _solver_options(solver: str, S: MPCSettings, eq: list[bool]) -> tuple[str, d
         opts["fatrop"] = {"print_level": 0, "max_iter": S.max_iter, "tol": S.tol, "mu_init": S.mu_init}
         return "fatrop", opts
     if solver == "sqp_rti":
+        qp_opts: dict[str, Any] = {"error_on_fail": False}
+        if S.rti_qpsol == "qrqp":
+            qp_opts.update({"print_iter": False, "print_header": False})
+        elif S.rti_qpsol == "hpipm":
+            qp_opts.update({"hpipm": {"iter_max": 50, "warm_start": 1}})
+        elif S.rti_qpsol == "osqp":
+            qp_opts.update({"osqp": {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 4000}})
         opts.update({
-            "qpsol": "qrqp", "max_iter": S.rti_iters, "print_header": False,
+            "qpsol": S.rti_qpsol, "max_iter": S.rti_iters, "print_header": False,
             "print_iteration": False, "print_status": False, "error_on_fail": False,
-            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-            "convexify_strategy": "regularize",
+            "qpsol_options": qp_opts, "convexify_strategy": "regularize",
         })
         return "sqpmethod", opts
     raise ValueError(f"unknown MPC solver {solver!r}; expected one of {SOLVERS}")
@@ -282,18 +292,17 @@ def _local_project(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: f
     """(arc length, distance) of the route point closest to x within
     [s_prev − back, s_prev + ahead]: a windowed projection, so a route that folds
     back near itself is not skipped ahead."""
-    a, b = points[:-1], points[1:]
     lo, hi = s_prev - back, s_prev + ahead
+    i0 = max(int(np.searchsorted(cum, lo, side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(cum, hi, side="left")) + 1, len(points) - 1)
+    i1 = max(i1, i0 + 1)
+    a, b, c0 = points[i0:i1], points[i0 + 1:i1 + 1], cum[i0:i1]
     ab = b - a
-    den = np.maximum((ab * ab).sum(axis=1), 1e-18)
-    t = np.clip(((x - a) * ab).sum(axis=1) / den, 0.0, 1.0)
-    s = np.clip(cum[:-1] + t * np.sqrt(den), lo, hi)
-    keep = (cum[1:] >= lo) & (cum[:-1] <= hi)
-    s = np.clip(s, cum[:-1], cum[1:])
-    proj = a + ((s - cum[:-1]) / np.sqrt(den))[:, None] * ab
-    d = np.linalg.norm(proj - x, axis=1)
-    if keep.any():
-        d = np.where(keep, d, np.inf)
+    seg = np.maximum(np.sqrt((ab * ab).sum(axis=1)), 1e-12)
+    s = np.clip(c0 + ((x - a) * ab).sum(axis=1) / seg, np.maximum(c0, lo), np.minimum(c0 + seg, hi))
+    s = np.maximum(s, c0)
+    proj = a + ((s - c0) / seg)[:, None] * ab
+    d = np.hypot(proj[:, 0] - x[0], proj[:, 1] - x[1])
     i = int(np.argmin(d))
     return float(s[i]), float(d[i])
 
@@ -348,7 +357,8 @@ class MPCController:
         self._stats = {"solver": self.solver_name, "build_time_s": nlp.build_time_s}
         self.solve_times: list[float] = []
         self.iters: list[int] = []
-        self.n_fail = self.n_fallback = self.n_inexact = self.n_unsafe = self.n_replans = 0
+        self.n_fail = self.n_fallback = self.n_inexact = self.n_unsafe = self.n_replans = self.n_rescued = 0
+        self._last_status = ""
         self.fail_reasons: dict[str, int] = {}
         self.warm = _warm_arrays(warm_start)
         # the guidance route narrows its clearance down to 1.02·r_body; a goal
@@ -486,65 +496,89 @@ class MPCController:
     def _solve(self, w0, p, lbx, ubx) -> tuple[str, np.ndarray | None, Any]:
         """('ok' | 'inexact' | failure reason, primal, result)."""
         nlp = self._nlp
+        args = dict(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        if self.solver_name != "fatrop":  # fatrop ignores multiplier warm starts
+            args.update(lam_g0=self.lam_g, lam_x0=self.lam_x)
         try:
-            res = nlp.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg,
-                             lam_g0=self.lam_g, lam_x0=self.lam_x)
+            res = nlp.solver(**args)
         except Exception as exc:  # a CasADi error on one step is a failed solve
             return f"{exc.__class__.__name__}: {exc}", None, None
         st = nlp.solver.stats()
         self.iters.append(int(st.get("iter_count", -1)))
-        w = np.asarray(res["x"]).ravel()
+        w = res["x"].full().ravel()
         if not np.all(np.isfinite(w)):
             return "non-finite solution", None, None
-        g = np.asarray(res["g"]).ravel()
-        resid = float(np.max(np.abs(g[nlp.eq]), initial=0.0))
         if st.get("success", False) or st.get("return_status") == "Solved_To_Acceptable_Level":
             return "ok", w, res
         # not converged: a dynamically consistent iterate is still a usable plan
         # (real-time iteration accepts every one; the true model is applied anyway)
+        g = res["g"].full().ravel()
+        resid = float(np.max(np.abs(g[nlp.eq]), initial=0.0))
         if self.solver_name == "sqp_rti" or resid < 1e-6:
             return "inexact", w, res
         return str(st.get("return_status", "unknown")), None, None
 
-    def _segment_safe(self, x: np.ndarray, u: np.ndarray) -> bool:
+    def _segment_safe(self, x: np.ndarray, u: np.ndarray, clear: float) -> bool:
         """Guard: the next segment under the true model keeps the body radius at 5
-        sample points (the closed loop then checks it exactly)."""
+        sample points (the closed loop then checks it exactly).  `clear` is the
+        robot's distance to the nearest rectangle: far away, no step can reach one."""
         sc = self.sc
-        if not len(sc.obstacles):
-            return True
         xn = step_np(x, u, sc.coef, sc.dt, sc.u_max)
+        if clear - float(np.hypot(*(xn - x))) >= sc.body_radius:
+            return True
         pts = x + _SAMPLES[:, None] * (xn - x)
         return float(signed_distance(pts, sc.obstacles).min()) >= sc.body_radius
+
+    def _accept(self, x: np.ndarray, clear: float, status: str, w: np.ndarray | None, res: Any) -> np.ndarray | None:
+        """The first control of a solved plan, or None (the failure is recorded)."""
+        if w is None:
+            self._last_status = status
+            return None
+        nlp = self._nlp
+        u = w[nlp.idx_z[1, 2:]]
+        if self.settings.safety_check and not self._segment_safe(x, u, clear):
+            self.n_unsafe += 1
+            self._last_status = "first segment collides"
+            return None
+        self.n_inexact += status == "inexact"
+        self.w = w
+        if self.solver_name != "fatrop":
+            self.lam_g = res["lam_g"].full().ravel()
+            self.lam_x = res["lam_x"].full().ravel()
+        self.plan_u = w[nlp.idx_z[1:, 2:]]
+        self.plan_age = 0
+        self.fails = 0
+        return u
 
     def control(self, state: np.ndarray, t: int) -> np.ndarray:
         nlp, sc, S = self._nlp, self.sc, self.settings
         x = np.asarray(state, float)
         z0 = np.concatenate([x, self.u_prev])
         refs = self._references(x, t)
+        d_now = signed_distance(x[None], sc.obstacles)[0] if len(sc.obstacles) else np.full(0, np.inf)
+        clear = float(d_now.min(initial=np.inf))
         rects = self._select_obstacles(x, refs)
         p = np.concatenate([sc.coef, rects.ravel(), refs.ravel()])
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         lbx[nlp.idx_z[0]] = ubx[nlp.idx_z[0]] = z0
+        if t == 0:  # no control applied yet: the first one is free within the box
+            lbx[nlp.idx_v[0, :2]], ubx[nlp.idx_v[0, :2]] = -2 * sc.u_max / sc.dt, 2 * sc.u_max / sc.dt
         w0 = np.clip(self._initial_guess(z0, refs), lbx, ubx)
         t0 = time.perf_counter()
         status, w, res = self._solve(w0, p, lbx, ubx)
+        u = self._accept(x, clear, status, w, res)
+        if u is None and S.rescue_du_max > S.du_max:
+            # rescue: the rate bound is ours, not the robot's; lift it (bounds are
+            # solver inputs, no rebuild) so a strong drift can be met at once
+            iv = nlp.idx_v[:, :2]
+            lbx[iv], ubx[iv] = -S.rescue_du_max, S.rescue_du_max
+            status2, w, res = self._solve(w0, p, lbx, ubx)
+            u = self._accept(x, clear, status2, w, res)
+            if u is not None:
+                self.n_rescued += 1
         self.solve_times.append(time.perf_counter() - t0)
-        u = None
-        if w is not None:
-            u_new = w[nlp.idx_z[1, 2:]]
-            if S.safety_check and not self._segment_safe(x, u_new):
-                self.n_unsafe += 1
-                status = "first segment collides"
-            else:
-                u = u_new
-                self.n_inexact += status == "inexact"
-                self.w = w
-                self.lam_g = np.asarray(res["lam_g"]).ravel()
-                self.lam_x = np.asarray(res["lam_x"]).ravel()
-                self.plan_u = w[nlp.idx_z[1:, 2:]]
-                self.plan_age = 0
-                self.fails = 0
         if u is None:
+            status = self._last_status
             self.n_fail += 1
             self.fails += 1
             self.fail_reasons[status] = self.fail_reasons.get(status, 0) + 1
@@ -552,7 +586,7 @@ class MPCController:
             if self.plan_u is None or self.plan_age >= len(self.plan_u) or self.fails > S.max_fallback:
                 raise InfeasibleStep(f"MPC solve failed {self.fails}x in a row at step {t} ({status})")
             u = self.plan_u[self.plan_age]
-            if S.safety_check and not self._segment_safe(x, u):
+            if S.safety_check and not self._segment_safe(x, u, clear):
                 raise InfeasibleStep(f"MPC solve failed at step {t} ({status}) and the shifted plan collides")
             self.n_fallback += 1
             self.lam_g[:] = 0.0
@@ -581,6 +615,7 @@ class MPCController:
             "n_inexact": self.n_inexact,
             "n_unsafe_rejected": self.n_unsafe,
             "n_replans": self.n_replans,
+            "n_rescued": self.n_rescued,
             "fail_reasons": dict(self.fail_reasons),
             "solve_times_ms": [round(float(v), 4) for v in ts],
         })
