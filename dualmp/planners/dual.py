@@ -1,0 +1,403 @@
+"""Dual-MP: the metacognitive (MC) controller over one S1 and one S2 planner.
+
+Metacognitive mode (``mode="mc"``, paper §The Metacognitive Module):
+
+1. run S1; score its rollout with the strict verifier (``metrics.correctness``);
+   accept it when correctness ≥ ``threshold`` (1.0 = strict success) — S2 is
+   never called then;
+2. otherwise escalate to S2 *if the remaining budget is sufficient* for the S2
+   time expected at this scenario's difficulty (``S2TimeModel``, one per
+   (family, S2) pair, learnt online from this planner's own successful S2
+   calls; with no data yet the budget counts as sufficient);
+3. when S2 is skipped, or runs and fails, return the more correct of the S1
+   proposal and the S2 rollout (ties go to S1: "fall back to the best S1
+   proposal"), and record why.  An S2 call that crashed or executed no step
+   is no proposal: the soft correctness would rank its lone start state above
+   any partial S1 trajectory (the L1 length term penalises moving at all).
+
+Gate mode (``mode="gate"``) is the authors' benchmark runner: S1, then S2
+whenever S1 fails verification, no budget check and S2's rollout returned.
+``warm=True`` (DMP-Warm) passes the rejected S1 states to S2 as ``warm_start``.
+
+Timing: ``s1`` is the S1 call plus its verification and the escalation
+decision; ``s2`` is the S2 call plus the verification of its rollout; runtime
+= s1 + s2, the wall time of the whole call (the paper charges escalated
+instances for both).  One-off S2 set-up (``prepare()``, e.g. the MPC NLP
+build) is done before the clock starts.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+import math
+import time
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+
+from ..metrics import correctness, verify
+from ..scenario import Scenario
+from .base import Rollout
+
+MODES = ("mc", "gate")
+CONFIGURATIONS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")
+GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
+
+
+# ---------------------------------------------------------------- S2 time model
+class S2TimeModel:
+    """Expected S2 wall time at a given difficulty, from past successful S2 calls.
+
+    A nearest-neighbour quantile: the ``quantile`` of the times of the ``k``
+    observations closest in log(1 + D) (the newest first on ties).  Difficulty
+    is heavy-tailed (the inverse midpoint clearance), hence the log; a local
+    quantile adapts to any time–difficulty shape without a fitted model.  Only
+    successes are recorded: the question asked is "how long does S2 take when
+    it solves such an instance", and a timed-out call would only teach the
+    model to skip S2 where it cannot succeed anyway.  A NaN difficulty (on
+    either side) falls back to all observations.
+    """
+
+    def __init__(self, k: int = 25, quantile: float = 0.5) -> None:
+        if k < 1:
+            raise ValueError(f"k must be >= 1, got {k}")
+        if not 0.0 <= quantile <= 1.0:
+            raise ValueError(f"quantile must be in [0, 1], got {quantile}")
+        self.k, self.quantile = int(k), float(quantile)
+        self._d: list[float] = []
+        self._t: list[float] = []
+
+    @property
+    def n(self) -> int:
+        return len(self._t)
+
+    def observe(self, difficulty: float, seconds: float) -> None:
+        if not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f"an S2 time must be a finite non-negative number, got {seconds}")
+        self._d.append(float(difficulty))
+        self._t.append(float(seconds))
+
+    def estimate(self, difficulty: float) -> float | None:
+        """The expected S2 time (s), or None before any observation."""
+        if not self._t:
+            return None
+        t = np.asarray(self._t)[::-1]  # newest first, so stable sorting prefers recent calls
+        d = np.asarray(self._d)[::-1]
+        if math.isfinite(difficulty):
+            dist = np.abs(np.log1p(np.maximum(d, 0.0)) - math.log1p(max(difficulty, 0.0)))
+            dist = np.where(np.isfinite(dist), dist, np.inf)
+            near = t[np.argsort(dist, kind="stable")[: self.k]]
+        else:
+            near = t[: self.k]
+        return float(np.quantile(near, self.quantile))
+
+
+# ---------------------------------------------------------------- outcome
+@dataclass
+class DualOutcome:
+    """What the MC did on one instance (the result row's dual columns come from here)."""
+
+    planner: str
+    mode: str
+    difficulty: float
+    threshold: float
+    s1_status: str
+    s1_correctness: float
+    s1_confidence: float
+    s1_accepted: bool
+    s1_ms: float
+    escalated: bool = False  # S2 was called
+    s2_skipped: bool = False  # S1 rejected and S2 not called
+    skip_reason: str = ""
+    remaining_s: float = math.nan  # budget left after the S1 stage
+    s2_estimate_s: float = math.nan  # expected S2 time at this difficulty (NaN: no data yet)
+    s2_observations: int = 0
+    s2_status: str = ""
+    s2_correctness: float = math.nan
+    s2_ms: float = 0.0
+    warm_started: bool = False
+    returned: str = "S1"  # the system whose rollout is returned
+    solved_by: str = "none"  # S1 / S2 when the returned rollout is a strict success
+    correctness: float = math.nan  # of the returned rollout
+    note: str = ""
+
+    @property
+    def runtime_ms(self) -> float:
+        return self.s1_ms + self.s2_ms
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["runtime_ms"] = self.runtime_ms
+        return d
+
+    @classmethod
+    def from_rollout(cls, rollout: Rollout) -> "DualOutcome | None":
+        """The outcome a DualPlanner stored in ``rollout.stats['dual']`` (None if absent)."""
+        d = (rollout.stats or {}).get("dual")
+        if not isinstance(d, dict):
+            return None
+        names = {f for f in cls.__dataclass_fields__}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+@dataclass
+class DualSettings:
+    """MC parameters (config section ``dual``, all optional)."""
+
+    threshold: float = 1.0  # accept S1 when correctness >= threshold (1.0 = strict success)
+    time_quantile: float = 0.5  # quantile of neighbouring S2 times taken as "expected"
+    time_neighbours: int = 25  # k of the nearest-neighbour estimate
+    budget_factor: float = 1.0  # sufficient when remaining >= budget_factor * expected
+
+
+# ---------------------------------------------------------------- planner
+def _score(sc: Scenario, ro: Rollout) -> tuple[bool, float]:
+    """Strict success and soft correctness of a rollout; an unusable one scores ~0."""
+    try:
+        s = np.asarray(ro.states, dtype=float).reshape(-1, 2)
+        v = verify(sc, s)
+        return v.success, correctness(sc, s, verification=v)
+    except Exception:
+        return False, 0.0
+
+
+class DualPlanner:
+    """S1 + S2 under the metacognitive controller (Planner protocol).
+
+    ``plan()`` returns the chosen Rollout (source = the system that produced
+    it; wall time = s1 + s2; ``stats['dual']`` = the DualOutcome as a dict,
+    ``stats['s1']`` / ``stats['s2']`` the systems' own statistics);
+    ``plan_with_outcome()`` also returns the DualOutcome itself.
+    """
+
+    def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
+                 name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
+                 budget_factor: float = 1.0) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if not 0.0 < threshold <= 1.0:
+            raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+        if budget_factor <= 0:
+            raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
+        self.s1, self.s2 = s1, s2
+        self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
+        self.time_quantile, self.time_neighbours = float(time_quantile), int(time_neighbours)
+        self.budget_factor = float(budget_factor)
+        s2n = getattr(s2, "name", type(s2).__name__)
+        self.name = name or f"DMP-{s2n}{'-Warm' if warm else ''}{GATE_SUFFIX if mode == 'gate' else ''}"
+        self.time_models: dict[tuple[str, str], S2TimeModel] = {}
+        self.last_outcome: DualOutcome | None = None
+
+    # ------------------------------------------------------------ time model
+    def time_model(self, family: str) -> S2TimeModel:
+        """The running S2-time estimate for (family, this planner's S2)."""
+        key = (str(family), str(getattr(self.s2, "name", type(self.s2).__name__)))
+        if key not in self.time_models:
+            self.time_models[key] = S2TimeModel(self.time_neighbours, self.time_quantile)
+        return self.time_models[key]
+
+    def observe_s2_times(self, rows: pd.DataFrame | Iterable[dict]) -> int:
+        """Seed the time models from earlier runs (rows with family, difficulty,
+        s2_ms, and success or solved_by); returns the number of times recorded."""
+        frame = rows if isinstance(rows, pd.DataFrame) else pd.DataFrame(list(rows))
+        n = 0
+        for r in frame.itertuples(index=False):
+            ok = (getattr(r, "solved_by", None) == "S2") if hasattr(r, "solved_by") else bool(getattr(r, "success"))
+            if ok and math.isfinite(float(r.s2_ms)) and float(r.s2_ms) > 0:
+                self.time_model(r.family).observe(float(r.difficulty), float(r.s2_ms) / 1e3)
+                n += 1
+        return n
+
+    # ------------------------------------------------------------ planning
+    def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
+        """Plan one instance (``warm_start`` is ignored: DMP-Warm's warm start is the S1 proposal)."""
+        return self.plan_with_outcome(scenario, budget_s)[0]
+
+    @staticmethod
+    def _call(planner: Any, sc: Scenario, budget_s: float, warm_start: np.ndarray | None) -> Rollout:
+        """One system's plan(); an exception (a solver bug, or the batch layer's hard
+        timeout firing inside it) becomes an error rollout, so the other system's
+        proposal is not lost."""
+        t0 = time.perf_counter()
+        try:
+            ro = planner.plan(sc, budget_s=budget_s, warm_start=warm_start)
+            if not isinstance(ro, Rollout):
+                raise TypeError(f"planner returned {type(ro).__name__}, not a Rollout")
+            return ro
+        except Exception as exc:
+            name = getattr(planner, "name", type(planner).__name__)
+            return Rollout(sc.start[None], np.zeros((0, 2)), "error", name, time.perf_counter() - t0, {},
+                           f"{exc.__class__.__name__}: {exc}", confidence=0.0)
+
+    def _prepare_s2(self, sc: Scenario) -> None:
+        prep = getattr(self.s2, "prepare", None)
+        if callable(prep):
+            try:
+                prep(sc.dt)
+            except Exception:  # S2's own plan() reports a failed build as an error rollout
+                pass
+
+    def plan_with_outcome(self, sc: Scenario, budget_s: float = 60.0) -> tuple[Rollout, DualOutcome]:
+        """The MC (or gate) run on one instance: the returned rollout and what happened."""
+        self._prepare_s2(sc)
+        D = float(sc.difficulty)
+        t0 = time.perf_counter()
+        ro1 = self._call(self.s1, sc, budget_s, None)
+        ok1, c1 = _score(sc, ro1)
+        conf1 = float(ro1.confidence) if math.isfinite(float(ro1.confidence)) else 0.0
+        out = DualOutcome(planner=self.name, mode=self.mode, difficulty=D, threshold=self.threshold,
+                          s1_status=ro1.status, s1_correctness=c1, s1_confidence=conf1,
+                          s1_accepted=c1 >= self.threshold, s1_ms=0.0)
+        if out.s1_accepted:
+            out.s1_ms = 1e3 * (time.perf_counter() - t0)
+            return self._finish(ro1, None, "S1", ok1, c1, out)
+
+        model = self.time_model(sc.family)
+        est = model.estimate(D)
+        remaining = budget_s - (time.perf_counter() - t0)
+        out.remaining_s, out.s2_observations = remaining, model.n
+        out.s2_estimate_s = math.nan if est is None else est
+        if self.mode == "mc":
+            reason = ""
+            if remaining <= 0:
+                reason = f"no budget left after S1 ({remaining:.3g} s)"
+            elif est is not None and remaining < self.budget_factor * est:
+                reason = (f"remaining budget {remaining:.3g} s < expected S2 time "
+                          f"{self.budget_factor:g} x {est:.3g} s at difficulty {D:.3g} "
+                          f"(from {model.n} S2 successes in {sc.family})")
+            if reason:
+                out.s1_ms = 1e3 * (time.perf_counter() - t0)
+                out.s2_skipped, out.skip_reason = True, reason
+                out.note = f"S1 rejected (correctness {c1:.3g}); S2 skipped: {reason}; returned the S1 proposal"
+                return self._finish(ro1, None, "S1", ok1, c1, out)
+
+        t1 = time.perf_counter()
+        out.s1_ms = 1e3 * (t1 - t0)
+        warm = np.array(ro1.states, dtype=float) if self.warm and len(ro1.states) > 1 else None
+        out.escalated, out.warm_started = True, warm is not None
+        ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
+        ok2, c2 = _score(sc, ro2)
+        t2 = time.perf_counter()
+        out.s2_ms = 1e3 * (t2 - t1)
+        out.s2_status, out.s2_correctness = ro2.status, c2
+        if ok2:
+            model.observe(D, t2 - t1)
+
+        if self.mode == "gate" or c2 >= self.threshold:
+            if not c2 >= self.threshold:
+                out.note = f"S1 rejected (correctness {c1:.3g}); S2 failed ({ro2.status}); gate returns S2"
+            return self._finish(ro2, ro1, "S2", ok2, c2, out)
+        if c2 > c1 and ro2.status != "error" and ro2.steps > 0:
+            out.note = (f"S1 rejected and S2 failed ({ro2.status}); returned the S2 rollout "
+                        f"(correctness {c2:.3g} > S1 {c1:.3g})")
+            return self._finish(ro2, ro1, "S2", ok2, c2, out)
+        out.note = (f"S1 rejected and S2 failed ({ro2.status}); returned the S1 proposal "
+                    f"(correctness {c1:.3g} >= S2 {c2:.3g})")
+        return self._finish(ro1, ro2, "S1", ok1, c1, out)
+
+    def _finish(self, chosen: Rollout, other: Rollout | None, system: str, ok: bool, corr: float,
+                out: DualOutcome) -> tuple[Rollout, DualOutcome]:
+        out.returned, out.correctness = system, corr
+        out.solved_by = system if ok else "none"
+        s1_ro, s2_ro = (chosen, other) if system == "S1" else (other, chosen)
+        stats = {"dual": out.as_dict(), "s1": dict(s1_ro.stats) if s1_ro is not None else {},
+                 "s2": dict(s2_ro.stats) if s2_ro is not None else {}}
+        ro = replace(chosen, source=system, wall_time_s=out.runtime_ms / 1e3, stats=stats,
+                     confidence=(out.s1_confidence if system == "S1" else 1.0))
+        self.last_outcome = out
+        return ro, out
+
+
+# ---------------------------------------------------------------- configurations
+def make_configuration(name: str, cfg: dict | None = None, model_paths: dict[str, Any] | None = None,
+                       nn_teacher: str = "cbf") -> Any:
+    """A Table-1 planner by name: NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm (append
+    ``-Gate`` to a DMP name for the plain S1→S2 gate).
+
+    ``model_paths`` maps teacher ('cbf' / 'mpc') to the family's S1 checkpoint;
+    each DMP arm's S1 is taught by its own S2 (paper §Training Protocol), and NN
+    is the ``nn_teacher``-taught policy.  MC parameters come from ``cfg['dual']``
+    (DualSettings fields)."""
+    from ..solve import _settings, make_planner
+
+    cfg = cfg or {}
+    paths = {str(k).lower(): v for k, v in (model_paths or {}).items()}
+
+    def model(teacher: str) -> Any:
+        if not paths.get(teacher):
+            raise ValueError(f"planner {name} needs an S1 checkpoint taught by {teacher.upper()} "
+                             f"(model_paths['{teacher}']); got keys {sorted(paths)}")
+        return paths[teacher]
+
+    if name in ("CBF", "MPC"):
+        return make_planner(name, cfg)
+    if name == "NN":
+        return make_planner("NN", cfg, model(nn_teacher))
+    base, mode = (name[: -len(GATE_SUFFIX)], "gate") if name.endswith(GATE_SUFFIX) else (name, "mc")
+    arms = {"DMP-CBF": ("cbf", "CBF", False), "DMP-MPC": ("mpc", "MPC", False), "DMP-Warm": ("mpc", "MPC", True)}
+    if base not in arms:
+        raise ValueError(f"unknown configuration {name!r}; expected one of {', '.join(CONFIGURATIONS)} "
+                         f"(DMP names may end in {GATE_SUFFIX})")
+    teacher, s2name, warm = arms[base]
+    ds = _settings(DualSettings, cfg.get("dual"), "dual")
+    s1 = make_planner("NN", cfg, model(teacher))
+    s2 = make_planner(s2name, cfg)
+    return DualPlanner(s1, s2, mode=mode, threshold=ds.threshold, warm=warm, name=name,
+                       time_quantile=ds.time_quantile, time_neighbours=ds.time_neighbours,
+                       budget_factor=ds.budget_factor)
+
+
+# ---------------------------------------------------------------- result rows
+def dual_result_row(sc: Scenario, rollout: Rollout, outcome: DualOutcome | None = None,
+                    planner_name: str | None = None) -> dict:
+    """The result row of DESIGN §7 for any planner's rollout.
+
+    With a DualOutcome (given, or stored by DualPlanner in ``rollout.stats``):
+    escalated = S2 was called, s1_ms / s2_ms the two stages, runtime_ms = their
+    sum, confidence = the S1 proposal's confidence (what the MC judged; S2 is 1
+    by definition), and the MC's note (why S2 was skipped, which proposal was
+    returned) appended to the error column.  success / solved_by / correctness
+    are re-verified from the returned states by ``solve.result_row``.  Without
+    an outcome this is ``solve.result_row``.
+    """
+    from ..solve import result_row
+
+    outcome = outcome if outcome is not None else DualOutcome.from_rollout(rollout)
+    name = planner_name or (outcome.planner if outcome else getattr(rollout, "solver", "planner"))
+    if outcome is None:
+        return result_row(sc, rollout, name)
+    row = result_row(sc, rollout, name, {
+        "escalated": bool(outcome.escalated), "s1_ms": float(outcome.s1_ms), "s2_ms": float(outcome.s2_ms),
+        "runtime_ms": float(outcome.runtime_ms), "confidence": float(outcome.s1_confidence),
+    })
+    if outcome.note:
+        row["error"] = "; ".join(v for v in (row["error"], outcome.note) if v)
+    return row
+
+
+def solve_configuration_batch(planner: Any, scenarios: list[Scenario], budget_s: float,
+                              label: str | None = None, log=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
+    """``solve.solve_batch`` for any Table-1 configuration: dual rows for DualPlanners.
+
+    A dual instance whose rollout carries no outcome (the batch layer's hard
+    timeout fired outside both systems) gets s1_ms = s2_ms = NaN rather than a
+    made-up split."""
+    from ..solve import RESULT_COLUMNS, TRAJECTORY_COLUMNS, result_row, solve_one, trajectory_row
+
+    label = label or getattr(planner, "name", "planner")
+    is_dual = isinstance(planner, DualPlanner)
+    rows, trajs, rollouts = [], [], []
+    for sc in scenarios:
+        ro = solve_one(planner, sc, budget_s)
+        if is_dual and DualOutcome.from_rollout(ro) is None:
+            row = result_row(sc, ro, label, {"s1_ms": math.nan, "s2_ms": math.nan, "confidence": math.nan})
+        else:
+            row = dual_result_row(sc, ro, None, label)
+        rows.append(row)
+        trajs.append(trajectory_row(sc, ro, label))
+        rollouts.append(ro)
+        if log:
+            log(f"{sc.instance_id} {label}: success={row['success']} solved_by={row['solved_by']} "
+                f"escalated={row['escalated']} {row['runtime_ms']:.0f} ms {row['error']}")
+    return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
+            pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)

@@ -1,0 +1,280 @@
+"""The metacognitive controller: control flow with scripted S1/S2 doubles (their
+trajectories are real and strictly verified), then the real S1 + CBF end to end."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from dualmp.metrics import correctness, difficulty
+from dualmp.planners.base import Rollout
+from dualmp.planners.dual import (DualOutcome, DualPlanner, S2TimeModel, dual_result_row, make_configuration,
+                                  solve_configuration_batch)
+from dualmp.solve import RESULT_COLUMNS
+
+from conftest import box_scenario
+
+# The box (1.8..3.2)² sits on the start–goal diagonal of box_scenario().
+AROUND = np.vstack([np.linspace([5, 5], [5, 0], 40), np.linspace([5, 0], [0, 0], 40)[1:]])  # reaches, clear
+THROUGH = np.linspace([5, 5], [0, 0], 60)  # straight through the box
+HALFWAY = np.linspace([5, 5], [5, 2], 20)  # clear, stops 5.4 m from the goal
+SHORT_HIT = np.linspace([5, 5], [2.5, 2.5], 30)  # ends inside the box
+
+
+def scenario(family: str = "T"):
+    sc = box_scenario()
+    sc.family, sc.instance_id = family, f"{family}-eval-0000"
+    sc.difficulty = difficulty(sc)
+    return sc
+
+
+class Scripted:
+    """Returns a fixed trajectory after `delay` seconds and records each call."""
+
+    def __init__(self, name: str, states: np.ndarray, status: str, source: str = "S2", confidence: float = 1.0,
+                 delay: float = 0.0) -> None:
+        self.name, self.states, self.status = name, np.asarray(states, float), status
+        self.source, self.confidence, self.delay = source, confidence, delay
+        self.calls: list[dict] = []
+
+    def plan(self, sc, budget_s: float = 60.0, warm_start=None) -> Rollout:
+        self.calls.append({"budget_s": budget_s, "warm_start": warm_start})
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < self.delay:
+            pass
+        return Rollout(self.states, np.diff(self.states, axis=0) / sc.dt, self.status, self.name,
+                       time.perf_counter() - t0, {"who": self.name}, "", self.source, self.confidence)
+
+
+class MustNotCall:
+    name = "MPC"
+
+    def plan(self, sc, budget_s: float = 60.0, warm_start=None):
+        pytest.fail("S2 was called although S1's rollout passed verification")
+
+
+class Raises:
+    name = "MPC"
+
+    def plan(self, sc, budget_s: float = 60.0, warm_start=None):
+        raise RuntimeError("solver crashed")
+
+
+def s1(states=THROUGH, status="collided", conf=0.3, delay=0.0) -> Scripted:
+    return Scripted("NN", states, status, "S1", conf, delay)
+
+
+def test_verified_s1_is_accepted_without_calling_s2():
+    sc = scenario()
+    dp = DualPlanner(s1(AROUND, "reached", 0.9), MustNotCall(), name="DMP-MPC")
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    assert out.s1_accepted and not out.escalated and not out.s2_skipped
+    assert ro.source == "S1" and out.solved_by == "S1" and out.s2_ms == 0.0
+    np.testing.assert_array_equal(ro.states, AROUND)
+    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    assert list(row) == list(RESULT_COLUMNS)
+    assert row["success"] and row["solved_by"] == "S1" and not row["escalated"]
+    assert row["runtime_ms"] == row["s1_ms"] > 0 and row["s2_ms"] == 0.0
+    assert row["confidence"] == 0.9 and row["correctness"] == 1.0
+
+
+def test_a_status_claim_is_not_verification():
+    """An S1 rollout that *says* reached but goes through the box is rejected."""
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached")
+    ro, out = DualPlanner(s1(THROUGH, "reached"), s2).plan_with_outcome(sc, 60.0)
+    assert not out.s1_accepted and out.escalated and len(s2.calls) == 1 and ro.source == "S2"
+
+
+def test_rejected_s1_escalates_and_runtime_is_s1_plus_s2():
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached", delay=0.03)
+    dp = DualPlanner(s1(delay=0.01, conf=0.42), s2, name="DMP-MPC")
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    assert out.escalated and not out.s1_accepted and len(s2.calls) == 1
+    assert s2.calls[0]["warm_start"] is None
+    assert 0 < s2.calls[0]["budget_s"] < 60.0  # S2 gets what S1 left
+    assert ro.source == "S2" and out.solved_by == "S2" and ro.confidence == 1.0
+    assert out.s1_ms >= 10 and out.s2_ms >= 30
+    assert out.s1_correctness == pytest.approx(correctness(sc, THROUGH))
+    row = dual_result_row(sc, ro, None, "DMP-MPC")  # the outcome travels in ro.stats
+    assert row["success"] and row["solved_by"] == "S2" and row["escalated"]
+    assert row["runtime_ms"] == pytest.approx(row["s1_ms"] + row["s2_ms"], abs=1e-9)
+    assert ro.wall_time_s == pytest.approx(row["runtime_ms"] / 1e3)
+    assert row["confidence"] == 0.42  # the S1 proposal's, which the MC judged
+
+
+def test_failed_s2_falls_back_to_the_more_correct_s1_proposal():
+    sc = scenario()
+    c_s1, c_s2 = correctness(sc, HALFWAY), correctness(sc, SHORT_HIT)
+    assert c_s1 > c_s2  # the S2 failure collides (λ_col penalty)
+    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Scripted("MPC", SHORT_HIT, "collided")).plan_with_outcome(sc, 60.0)
+    assert out.escalated and out.returned == "S1" and out.solved_by == "none"
+    np.testing.assert_array_equal(ro.states, HALFWAY)
+    assert ro.source == "S1" and out.correctness == pytest.approx(c_s1)
+    assert "returned the S1 proposal" in out.note
+    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    assert not row["success"] and row["solved_by"] == "none" and "returned the S1 proposal" in row["error"]
+    assert row["correctness"] == pytest.approx(c_s1)
+
+
+def test_failed_s2_that_is_more_correct_is_returned_and_said_so():
+    sc = scenario()
+    down = np.linspace([5, 5], [5, 0], 40)
+    better = np.vstack([down, np.linspace([5, 0], [1.0, 0], 30)[1:]])  # clear, ends 1 m from the goal
+    assert correctness(sc, better) > correctness(sc, SHORT_HIT)
+    ro, out = DualPlanner(s1(SHORT_HIT, "collided"), Scripted("MPC", better, "timeout")).plan_with_outcome(sc, 60.0)
+    assert out.returned == "S2" and ro.source == "S2" and out.solved_by == "none"
+    assert "returned the S2 rollout" in out.note
+
+
+def test_s2_crash_keeps_the_s1_proposal():
+    sc = scenario()
+    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Raises()).plan_with_outcome(sc, 60.0)
+    assert out.escalated and out.s2_status == "error" and out.returned == "S1"
+    np.testing.assert_array_equal(ro.states, HALFWAY)
+
+
+def test_budget_skip_uses_the_learned_s2_time():
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached", delay=0.2)
+    dp = DualPlanner(s1(), s2, name="DMP-MPC")
+    # before any S2 data the budget counts as sufficient, however small
+    _, first = dp.plan_with_outcome(sc, 0.05)
+    assert first.escalated and math.isnan(first.s2_estimate_s) and len(s2.calls) == 1
+    assert dp.time_model("T").n == 1 and dp.time_model("T").estimate(sc.difficulty) >= 0.2
+    # now S2 is known to need ~0.2 s here: 0.05 s left is not enough
+    ro, out = dp.plan_with_outcome(sc, 0.05)
+    assert out.s2_skipped and not out.escalated and len(s2.calls) == 1
+    assert out.s2_estimate_s >= 0.2 and 0 < out.remaining_s < 0.05
+    assert "expected S2 time" in out.skip_reason and "S2 skipped" in out.note
+    assert ro.source == "S1" and out.s2_ms == 0.0 and out.returned == "S1"
+    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    assert not row["escalated"] and "S2 skipped" in row["error"]
+    # a generous budget still escalates, and another family has no data yet
+    assert dp.plan_with_outcome(sc, 60.0)[1].escalated
+    assert dp.plan_with_outcome(scenario("U"), 0.05)[1].escalated
+    assert len(s2.calls) == 3
+
+
+def test_gate_mode_always_escalates_and_returns_s2():
+    sc = scenario()
+    s2 = Scripted("MPC", SHORT_HIT, "collided", delay=0.02)
+    gate = DualPlanner(s1(HALFWAY, "stalled"), s2, mode="gate")
+    gate.time_model("T").observe(sc.difficulty, 10.0)  # S2 "needs" 10 s; the gate does not care
+    ro, out = gate.plan_with_outcome(sc, 0.01)
+    assert out.escalated and not out.s2_skipped and len(s2.calls) == 1
+    assert out.returned == "S2" and ro.source == "S2"  # even though S1 was more correct
+    assert gate.name == "DMP-MPC-Gate"
+    mc = DualPlanner(s1(HALFWAY, "stalled"), s2)
+    mc.time_model("T").observe(sc.difficulty, 10.0)
+    assert mc.plan_with_outcome(sc, 0.01)[1].s2_skipped
+
+
+def test_warm_passes_the_rejected_s1_states():
+    sc = scenario()
+    cold_s2, warm_s2 = Scripted("MPC", AROUND, "reached"), Scripted("MPC", AROUND, "reached")
+    DualPlanner(s1(THROUGH), cold_s2).plan(sc)
+    _, out = DualPlanner(s1(THROUGH), warm_s2, warm=True).plan_with_outcome(sc)
+    assert cold_s2.calls[0]["warm_start"] is None
+    np.testing.assert_array_equal(warm_s2.calls[0]["warm_start"], THROUGH)
+    assert out.warm_started
+
+
+def test_time_model_is_local_in_difficulty():
+    m = S2TimeModel(k=2, quantile=0.5)
+    assert m.estimate(1.0) is None
+    for d, t in ((1.0, 1.0), (1.1, 1.2), (1000.0, 9.0), (1200.0, 11.0)):
+        m.observe(d, t)
+    assert m.estimate(1.05) == pytest.approx(1.1)
+    assert m.estimate(1100.0) == pytest.approx(10.0)
+    assert m.estimate(math.nan) == pytest.approx(10.0)  # no difficulty: the newest k
+    with pytest.raises(ValueError):
+        m.observe(1.0, -1.0)
+
+
+def test_seeding_time_models_from_result_rows():
+    dp = DualPlanner(s1(), Scripted("MPC", AROUND, "reached"))
+    n = dp.observe_s2_times([
+        {"family": "T", "difficulty": 2.0, "s2_ms": 3000.0, "solved_by": "S2"},
+        {"family": "T", "difficulty": 2.0, "s2_ms": 60000.0, "solved_by": "none"},  # failures are not learnt
+        {"family": "T", "difficulty": 2.0, "s2_ms": 0.0, "solved_by": "S1"},
+    ])
+    assert n == 1 and dp.time_model("T").estimate(2.0) == pytest.approx(3.0)
+
+
+def test_outcome_round_trips_through_rollout_stats():
+    sc = scenario()
+    ro, out = DualPlanner(s1(), Scripted("MPC", AROUND, "reached")).plan_with_outcome(sc)
+    assert DualOutcome.from_rollout(ro) == out
+    assert ro.stats["s1"] == {"who": "NN"} and ro.stats["s2"] == {"who": "MPC"}
+
+
+def test_invalid_arguments():
+    with pytest.raises(ValueError, match="mode"):
+        DualPlanner(s1(), MustNotCall(), mode="sometimes")
+    with pytest.raises(ValueError, match="threshold"):
+        DualPlanner(s1(), MustNotCall(), threshold=0.0)
+
+
+# ---------------------------------------------------------------- configurations
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from dualmp.learning.model import ModelConfig, S1Policy
+    from dualmp.learning.train import make_checkpoint, save_checkpoint
+
+    torch.manual_seed(0)
+    m = S1Policy(ModelConfig())
+    with torch.no_grad():
+        m.du_std.fill_(2.0)
+    p = tmp_path_factory.mktemp("s1") / "base.pt"
+    save_checkpoint(make_checkpoint(m, {}, {}), p)
+    return p
+
+
+def test_make_configuration_builds_the_six_planners(checkpoint):
+    from dualmp.planners.cbf import CBFPlanner
+    from dualmp.planners.mpc import MPCPlanner
+    from dualmp.planners.neural import NeuralPlanner
+
+    paths = {"cbf": checkpoint, "mpc": checkpoint}
+    assert isinstance(make_configuration("NN", {}, paths), NeuralPlanner)
+    assert isinstance(make_configuration("CBF", {}, {}), CBFPlanner)
+    assert isinstance(make_configuration("MPC", {}, {}), MPCPlanner)
+    for name, s2cls, warm in (("DMP-CBF", CBFPlanner, False), ("DMP-MPC", MPCPlanner, False),
+                              ("DMP-Warm", MPCPlanner, True)):
+        p = make_configuration(name, {}, paths)
+        assert isinstance(p, DualPlanner) and p.name == name and p.mode == "mc" and p.warm == warm
+        assert isinstance(p.s1, NeuralPlanner) and isinstance(p.s2, s2cls)
+    g = make_configuration("DMP-CBF-Gate", {"dual": {"threshold": 0.5}}, paths)
+    assert g.mode == "gate" and g.threshold == 0.5 and g.name == "DMP-CBF-Gate"
+    with pytest.raises(ValueError, match="model_paths\\['mpc'\\]"):
+        make_configuration("DMP-Warm", {}, {"cbf": checkpoint})
+    with pytest.raises(ValueError, match="unknown configuration"):
+        make_configuration("DMP-RRT", {}, paths)
+    with pytest.raises(ValueError, match="dual.bogus"):
+        make_configuration("DMP-CBF", {"dual": {"bogus": 1}}, paths)
+
+
+def test_real_s1_and_cbf_end_to_end(checkpoint):
+    """An untrained S1 + the CBF S2 through the batch layer: rows agree with the
+    returned trajectories (source, success, timing identity)."""
+    from conftest import box_scenario as bs
+
+    scs = []
+    for i, box in enumerate([(1.8, 1.8, 3.2, 3.2), (-3, -3, -2, -2)]):
+        sc = bs(box)
+        sc.instance_id, sc.family, sc.difficulty = f"T-eval-{i:04d}", "T", difficulty(sc)
+        scs.append(sc)
+    dp = make_configuration("DMP-CBF", {}, {"cbf": checkpoint})
+    res, traj, ros = solve_configuration_batch(dp, scs, 20.0)
+    assert list(res.columns) == list(RESULT_COLUMNS) and len(res) == len(traj) == 2
+    for (_, r), (_, t), ro in zip(res.iterrows(), traj.iterrows(), ros):
+        assert t["source"] == ro.source
+        assert r["solved_by"] == (ro.source if r["success"] else "none")
+        assert r["runtime_ms"] == pytest.approx(r["s1_ms"] + r["s2_ms"])
+        assert r["escalated"] == (r["s2_ms"] > 0)
+        assert r["escalated"] or r["solved_by"] == "S1"
