@@ -142,3 +142,18 @@ def test_budget_and_demos_frame():
     assert len(df) == ro.steps and list(df.step) == list(range(ro.steps))
     np.testing.assert_array_equal(df[["x_next", "y_next"]].to_numpy()[:-1], df[["x", "y"]].to_numpy()[1:])
     np.testing.assert_array_equal(df[["ux", "uy"]].to_numpy(), ro.controls)
+
+
+def test_escape_tier_frees_a_robot_pinned_by_drift():
+    """Drift of 2.5 m/s toward a wall 0.05 m away and a slow proposal: every paper tier
+    (rotations and scalings of the proposal, the goal-directed control behind the wall,
+    zero) collides; only a full-authority control away from the wall is admissible."""
+    sc = Scenario(bounds=(-10, 10, -10, 10), start=(0, 1), goal=(5, 1), obstacles=[[0.3, -3, 1.0, 3]],
+                  drift=Drift("sink", a=0.0, b=0.0, shear=0.0))
+    sc._cache["coef"] = np.array([0.0, 0.0, 0.0, 2.5, 0.0, 0.0])  # f = (2.5·y, 0): 2.5 m/s at y = 1
+    x, u = np.array([0.0, 1.0]), np.array([-0.3, 0.0])
+    assert SafetyFilter(sc, escape=False).choose(x, u, _next(sc)) is None
+    v = SafetyFilter(sc, escape=True).choose(x, u, _next(sc))
+    assert v is not None and v[0] == -sc.u_max
+    xn = _next(sc)(x, v[None])
+    assert segment_rect_distance(x[None], xn, sc.obstacles).min() >= sc.body_radius

@@ -57,6 +57,7 @@ DEFAULT_TRAIN_CONFIG: dict = {
     "progress_fraction": 0.9,
     "obs_margin": 0.2,
     "max_val_rollouts": 512,
+    "max_rows_per_epoch": None,  # None: every training row once per epoch; N: a random N-row subset
     "seed": 7,
     "weights": dict(DEFAULT_WEIGHTS),
     "model": {},
@@ -351,12 +352,14 @@ def train_model(
     best = {"loss": math.inf, "epoch": -1, "state": None}
     log_rows: list[dict] = []
     n_batches = 0
+    cap = cfg["max_rows_per_epoch"]
+    n_epoch = len(tr_rows) if cap is None else max(1, min(len(tr_rows), int(cap)))
     for epoch in range(1, int(cfg["epochs"]) + 1):
         t_ep = time.perf_counter()
         if weighted:
-            order = tr_rows_t[torch.multinomial(w, len(tr_rows), replacement=True, generator=gen)]
+            order = tr_rows_t[torch.multinomial(w, n_epoch, replacement=True, generator=gen)]
         else:
-            order = tr_rows_t[torch.randperm(len(tr_rows), generator=gen)]
+            order = tr_rows_t[torch.randperm(len(tr_rows), generator=gen)[:n_epoch]]
         sums = {k: 0.0 for k in TERMS}
         counts = {k: 0 for k in TERMS}
         for i in range(0, len(order), B):

@@ -12,13 +12,23 @@ Safety filter (paper §Neural S1, DESIGN §6): candidates in tiers
     4. the proposal rotated by ±105°, …, ±165°, 180°
     5. the goal-directed control (drift-compensating, obstacle-ignoring)
     6. zero
+    7. (ours, ``escape=True``) full-authority controls in 16 directions
+
 
 each clipped to the control box; a candidate is admissible when its next
 segment keeps the robot disc clear of every rectangle (exact segment–rectangle
 distance ≥ r_body + 1e-9) and its end state lies in the workspace.  The first
 non-empty tier wins; within it the candidate closest to the proposal, ties
 broken by the distance to the goal after the step.  When no candidate is
-admissible the rollout stops ("infeasible").  The whole rollout is verified
+admissible the rollout stops ("infeasible").
+
+Tier 7 is our addition: the paper's tiers rotate and scale the *proposal*, so
+a slow proposal near a wall under strong drift leaves no admissible candidate
+although a full-authority control would escape.  The tier is only reached
+when tiers 1–6 are all inadmissible, so it changes nothing else; on the first
+100 eval instances it lifted CBF-taught S1 success from 53 % to 69 % (MB),
+77 → 82 % (DC), 30 → 38 % (SW) (docs/s1.md).  ``escape=False`` gives the
+paper's filter.  The whole rollout is verified
 again at the end with ``geometry.path_clearance`` (every segment, exact).
 
 Confidence = ½ (1 − fraction of steps where the filter replaced the proposal)
@@ -56,7 +66,7 @@ def _tier_angles() -> list[list[float]]:
 class SafetyFilter:
     """The one-step tiered filter for one scenario (vectorised candidate checks)."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, escape: bool = True) -> None:
         self.sc = scenario
         self.rects = scenario.obstacles
         r = self.rects
@@ -70,7 +80,9 @@ class SafetyFilter:
             return np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
 
         self.rot_small, self.rot_large = rot(small), rot(large)
-        self.small_deg, self.large_deg = np.abs(small), np.abs(large)
+        a = np.radians(np.arange(0.0, 360.0, 22.5))
+        um = scenario.u_max
+        self.escape = np.clip(um * math.sqrt(2.0) * np.stack([np.cos(a), np.sin(a)], 1), -um, um) if escape else None
 
     def point_dist(self, p: np.ndarray) -> np.ndarray:
         """Unsigned distance (K, M) from points (K, 2) to each rectangle (0 inside)."""
@@ -86,10 +98,12 @@ class SafetyFilter:
         db = self.point_dist(xn)
         L = np.linalg.norm(xn - x[None], axis=1)
         # 1-Lipschitz bound: dist(segment, R) >= (d(a) + d(b) - L) / 2
-        unsure = ((da + db - L[:, None]) * 0.5 < self.need).any(axis=1) & ok
+        close = (da + db - L[:, None]) * 0.5 < self.need  # (K, M): only these pairs need the exact test
+        unsure = close.any(axis=1) & ok
         if unsure.any():
             k = np.flatnonzero(unsure)
-            d = segment_rect_distance(np.repeat(x[None], len(k), 0), xn[k], self.rects).min(axis=1)
+            cols = np.flatnonzero(close[k].any(axis=0))
+            d = segment_rect_distance(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols]).min(axis=1)
             ok[k] = d >= self.need
         return ok
 
@@ -103,6 +117,8 @@ class SafetyFilter:
         t5 = goal_directed_control(x, sc.goal, self.coef, um)[None]
         t6 = np.zeros((1, 2))
         tiers = [np.clip(t, -um, um) for t in (u[None], t2, t3, t4, t5, t6)]
+        if self.escape is not None:
+            tiers.append(self.escape)
         return tiers, [np.linalg.norm(t - u[None], axis=1) for t in tiers]
 
     def choose(self, x: np.ndarray, u: np.ndarray, next_state) -> np.ndarray | None:
@@ -131,7 +147,7 @@ class NeuralPlanner:
 
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
                  settings: LoopSettings | None = None, progress_window: int = 240,
-                 progress_distance: float = 0.25) -> None:
+                 progress_distance: float = 0.25, escape: bool = True) -> None:
         torch.set_num_threads(1)
         if isinstance(model, S1Policy):
             self.model = model.eval()
@@ -144,6 +160,7 @@ class NeuralPlanner:
         self.progress_window, self.progress_distance = int(progress_window), float(progress_distance)
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
+        self.escape = bool(escape)
 
     # ------------------------------------------------------------ per scenario
     def _prepare(self, scenario: Scenario) -> dict:
@@ -156,7 +173,7 @@ class NeuralPlanner:
                 "goal": scenario.goal[None].astype(float),
                 "coef": scenario.coef[None].astype(float),
                 "static": static_dynamics(scenario)[None].astype(float),
-                "filter": SafetyFilter(scenario),
+                "filter": SafetyFilter(scenario, escape=self.escape),
             }
         # keyed by this planner (a process-wide counter): another model must not reuse the code
         return scenario.cached(f"s1_runtime_{self._token}", make)
@@ -287,3 +304,28 @@ class NeuralPlanner:
                  "progress": progress}
         return Rollout(states, controls, status, self.name, time.perf_counter() - t0, stats, err,
                        source="S1", confidence=conf)
+
+
+# ---------------------------------------------------------------- benchmark
+def bench_nn(planner: "NeuralPlanner", scenarios: list[Scenario], budget_s: float = 60.0):
+    """One row per instance: strict success (metrics.verify), wall and CPU time of the
+    plan call (per-scenario preparation included), steps, filter use.  A benchmark,
+    not a test: timings depend on the machine and its load."""
+    import pandas as pd
+
+    from ..metrics import verify
+
+    rows = []
+    for sc in scenarios:
+        c0, t0 = time.process_time(), time.perf_counter()
+        ro = planner.plan(sc, budget_s=budget_s)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        chk = verify(sc, ro.states)
+        rows.append({
+            "instance_id": sc.instance_id, "family": sc.family, "regime": sc.drift.regime,
+            "success": bool(chk.success), "status": ro.status, "runtime_ms": 1e3 * wall, "cpu_ms": 1e3 * cpu,
+            "steps": ro.steps, "net_evals": ro.stats.get("net_evals", 0),
+            "intervention_rate": ro.stats.get("intervention_rate", math.nan),
+            "confidence": ro.confidence, "error": ro.error,
+        })
+    return pd.DataFrame(rows)
