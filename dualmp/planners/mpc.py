@@ -78,6 +78,8 @@ class MPCSettings:
     bounds_margin: float = 0.05  # the strict check bounds the centre, not the disc
     replan_deviation: float = 0.8  # (ours) re-route from the robot when this far off the route
     replan_every: int = 15  # ... at most once per this many steps
+    stall_steps: int = 20  # (ours) progress along the route below stall_progress over
+    stall_progress: float = 0.3  # ... this many steps: re-seed the solve from the route
     max_iter: int = 50
     tol: float = 1.0e-4
     mu_init: float = 1.0e-2
@@ -104,6 +106,12 @@ class _Nlp:
     idx_v: np.ndarray  # (N, 3) indices of v_k in w
     build_time_s: float
     solver_name: str
+    dm_const: tuple = ()  # casadi.DM of lbg, ubg and zero multipliers (x, g)
+
+    def __post_init__(self) -> None:
+        import casadi as ca
+
+        self.dm_const = (ca.DM(self.lbg), ca.DM(self.ubg), ca.DM.zeros(self.n_w), ca.DM.zeros(self.n_g))
 
 
 _CACHE: dict[tuple, _Nlp] = {}
@@ -361,10 +369,14 @@ class MPCController:
         self._last_status = ""
         self.fail_reasons: dict[str, int] = {}
         self.warm = _warm_arrays(warm_start)
+        self.s_hist: list[float] = []
         # the guidance route narrows its clearance down to 1.02·r_body; a goal
         # closer than that to a wall (valid instances allow it) needs the bare-disc route
         self._set_route(guidance_route(scenario, S.route_clearance) or reference_route(scenario))
         self.last_replan = -10**9
+        self.last_cold = 0
+        self._cold = False
+        self.n_reseeds = 0
         self.rect_all = _rect_params(scenario.obstacles, S)
         self.slots = [-1] * S.n_obstacles
         self.u_prev = np.zeros(2)
@@ -393,6 +405,7 @@ class MPCController:
         self.route = route.points
         self.cum = arc_lengths(self.route)
         self.s = 0.0
+        self.s_hist = []  # progress is measured along the current route
 
     def _replan(self, x: np.ndarray, t: int) -> None:
         """Re-route from the robot (drift pushed it off the route): the same
@@ -416,6 +429,15 @@ class MPCController:
         if dev > S.replan_deviation and t - self.last_replan >= S.replan_every:
             self._replan(x, t)
             self.s, _ = _local_project(self.route, self.cum, x, 0.0, back=0.0, ahead=3.0)
+        # a shifted solution can sit in a local minimum (sliding along a wall
+        # towards references beyond it): without progress, re-seed from the route
+        self.s_hist.append(self.s)
+        n = S.stall_steps
+        self._cold = (len(self.s_hist) > n and t - self.last_cold >= n
+                      and self.s - self.s_hist[-n - 1] < S.stall_progress)
+        if self._cold:
+            self.last_cold = t
+            self.n_reseeds += 1
         s = self.s + S.ref_spacing * np.arange(1, S.horizon + 1)
         return point_at(self.route, s, self.cum)
 
@@ -459,7 +481,7 @@ class MPCController:
         else a rate-limited pursuit of the references under the true model."""
         nlp, sc, S = self._nlp, self.sc, self.settings
         N = S.horizon
-        if self.w is not None:
+        if self.w is not None and not self._cold:
             Zs = self.w[nlp.idx_z]
             Vs = self.w[nlp.idx_v]
             shift = 1 + self.plan_age
@@ -495,14 +517,20 @@ class MPCController:
 
     def _solve(self, w0, p, lbx, ubx) -> tuple[str, np.ndarray | None, Any]:
         """('ok' | 'inexact' | failure reason, primal, result)."""
+        import casadi as ca
+
         nlp = self._nlp
-        args = dict(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-        if self.solver_name != "fatrop":  # fatrop ignores multiplier warm starts
-            args.update(lam_g0=self.lam_g, lam_x0=self.lam_x)
+        if self.solver_name == "fatrop":  # fatrop ignores multiplier warm starts
+            lam_x, lam_g = nlp.dm_const[2], nlp.dm_const[3]
+        else:
+            lam_x, lam_g = ca.DM(self.lam_x), ca.DM(self.lam_g)
         try:
-            res = nlp.solver(**args)
+            # positional DM call: the constant bounds are converted once per process
+            out = nlp.solver.call([ca.DM(w0), ca.DM(p), ca.DM(lbx), ca.DM(ubx),
+                                   nlp.dm_const[0], nlp.dm_const[1], lam_x, lam_g])
         except Exception as exc:  # a CasADi error on one step is a failed solve
             return f"{exc.__class__.__name__}: {exc}", None, None
+        res = dict(zip(("x", "f", "g", "lam_x", "lam_g", "lam_p"), out))
         st = nlp.solver.stats()
         self.iters.append(int(st.get("iter_count", -1)))
         w = res["x"].full().ravel()
@@ -616,6 +644,7 @@ class MPCController:
             "n_unsafe_rejected": self.n_unsafe,
             "n_replans": self.n_replans,
             "n_rescued": self.n_rescued,
+            "n_reseeds": self.n_reseeds,
             "fail_reasons": dict(self.fail_reasons),
             "solve_times_ms": [round(float(v), 4) for v in ts],
         })
