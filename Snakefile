@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"
 include: "workflow/rules/models.smk"
+include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
 
@@ -24,5 +25,6 @@ rule all:
         rules.instances.input,
         rules.demonstrations.input,
         rules.base_models.input,
+        rules.tables.output,
         rules.family_figures.input,
     default_target: True

@@ -108,3 +108,16 @@ s1:
     lr: 1.0e-3
     batch_size: 64
     seed: 7
+
+# Evaluation of the Table-1 configurations on the eval split.
+evaluate:
+  planners: [NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm]
+  shards: 4            # jobs per (family, planner); a cluster can run them all at once
+  nn_teacher: cbf      # NN is the CBF-taught policy (its numbers match the paper's NN row)
+
+# Metacognitive controller (fields of dualmp.planners.dual.DualSettings).
+dual:
+  threshold: 1.0       # accept S1 when correctness >= threshold (1.0: strict success)
+  time_quantile: 0.5
+  time_neighbours: 25
+  budget_factor: 1.0

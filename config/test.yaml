@@ -10,3 +10,5 @@ s2:
 s1:
   train:
     epochs: 2
+evaluate:
+  shards: 2

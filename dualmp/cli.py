@@ -10,6 +10,9 @@ from . import config as cfgmod
 from .scenario import InstanceFileError
 
 
+PLANNER_CHOICES = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm", "DMP-CBF-Gate", "DMP-MPC-Gate", "DMP-Warm-Gate"]
+
+
 class CLIError(Exception):
     """A user-facing failure: printed as one line, exit status 2."""
 
@@ -65,30 +68,71 @@ def _load_scenarios(path: str, index: int | None, shard_spec: str | None):
 
 
 def _write_parquet(df, path: str) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    df.to_parquet(path, index=False, engine="pyarrow", compression="zstd")
+    """Write atomically: a killed job leaves no half-written file behind."""
+    import os
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    df.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
+    os.replace(tmp, path)
 
 
 def cmd_solve(a: argparse.Namespace) -> None:
-    from .solve import make_planner, solve_batch
+    from .planners.dual import make_configuration, solve_configuration_batch
     from .torch_setup import single_thread
 
     single_thread()
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
     scenarios = _load_scenarios(a.instances, a.index, a.shard)
+    # --model is the S1 checkpoint of this configuration (NN, or a DMP arm's own teacher)
+    models = {"cbf": a.model, "mpc": a.model} if a.model else {}
     try:
-        planner = make_planner(a.planner, cfg, a.model)
+        planner = make_configuration(a.planner, cfg, models)
     except (ValueError, FileNotFoundError) as exc:
         raise CLIError(str(exc)) from None
     if hasattr(planner, "prepare"):
         t = planner.prepare()
         _log(f"{a.planner}: one-off solver build {t:.2f} s (not charged to any instance)")
-    results, trajs, _ = solve_batch(planner, scenarios, float(timeout), a.planner, log=_log)
+    results, trajs, _ = solve_configuration_batch(planner, scenarios, float(timeout), a.planner, log=_log)
     _write_parquet(results, a.out)
     if a.trajectories:
         _write_parquet(trajs, a.trajectories)
     _log(f"{a.planner}: {int(results['success'].sum())}/{len(results)} strict successes -> {a.out}")
+
+
+def cmd_gather(a: argparse.Namespace) -> None:
+    """Concatenate shards in instance order; every instance exactly once."""
+    import pandas as pd
+
+    from .scenario import read_instances, read_table
+
+    ids = [s.instance_id for s in read_instances(a.instances)]
+    for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
+        if not inputs:
+            continue
+        df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in inputs], ignore_index=True)
+        dup = df["instance_id"][df["instance_id"].duplicated()].tolist()
+        missing = sorted(set(ids) - set(df["instance_id"]))
+        extra = sorted(set(df["instance_id"]) - set(ids))
+        if dup or missing or extra:
+            raise CLIError(f"{what} shards do not cover {a.instances} exactly once: "
+                           f"{len(missing)} missing {missing[:3]}, {len(dup)} duplicated {dup[:3]}, "
+                           f"{len(extra)} unknown {extra[:3]}")
+        df = df.set_index("instance_id").loc[ids].reset_index()
+        _write_parquet(df, out)
+        _log(f"gathered {len(df)} {what} rows -> {out}")
+
+
+def cmd_tables(a: argparse.Namespace) -> None:
+    from .reports.tables import build_tables
+
+    try:
+        paths = build_tables(Path(a.results_dir), Path(a.out), a.families, a.planners)
+    except FileNotFoundError as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {len(paths)} table files under {a.out}")
 
 
 def cmd_demos(a: argparse.Namespace) -> None:
@@ -176,8 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
     s.add_argument("--instances", required=True)
-    s.add_argument("--planner", required=True, choices=["CBF", "MPC", "NN"])
-    s.add_argument("--model", help="S1 checkpoint (planner NN)")
+    s.add_argument("--planner", required=True, choices=PLANNER_CHOICES,
+                   help="a Table-1 configuration (a -Gate suffix runs a DMP arm as the plain S1-then-S2 gate)")
+    s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
     s.add_argument("--index", type=int, help="solve only this instance")
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
@@ -185,6 +230,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="results Parquet")
     s.add_argument("--trajectories", help="trajectories Parquet")
     s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("gather", help="join evaluation shards into one file per (family, planner)")
+    s.add_argument("--instances", required=True, help="the instance file the shards cover")
+    s.add_argument("--results", nargs="+", required=True)
+    s.add_argument("--out", required=True)
+    s.add_argument("--trajectories", nargs="+")
+    s.add_argument("--trajectories-out")
+    s.set_defaults(func=cmd_gather)
+
+    s = sub.add_parser("tables", help="Tables 2, 3, 5 (Markdown, CSV, LaTeX) and the comparison with the paper")
+    s.add_argument("--results-dir", default="data/results")
+    s.add_argument("--families", nargs="+", required=True)
+    s.add_argument("--planners", nargs="+", required=True)
+    s.add_argument("--out", default="reports/tables")
+    s.set_defaults(func=cmd_tables)
 
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
     s.add_argument("--family", required=True)

@@ -4,11 +4,14 @@ from __future__ import annotations
 import shutil
 import subprocess
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from dualmp.families import FAMILIES
-from dualmp.scenario import INSTANCE_COLUMNS
+from dualmp.metrics import verify
+from dualmp.scenario import INSTANCE_COLUMNS, read_instances
+from dualmp.solve import RESULT_COLUMNS
 
 
 def _copy_workflow(root, dest):
@@ -52,3 +55,35 @@ def test_dry_run_all_and_bad_config(tmp_path, root):
     proc = _snake(tmp_path, "-n", "all", "--configfile", "config/bad.yaml", check=False)
     assert proc.returncode != 0
     assert "XX" in proc.stdout + proc.stderr
+
+
+@pytest.mark.slow
+def test_all_end_to_end_two_families(tmp_path, root):
+    """`snakemake all` on the tiny config (two families to keep CI short): tables with
+    six planner rows, and every result file covering its eval instances exactly once."""
+    _copy_workflow(root, tmp_path)
+    over = tmp_path / "config/ci.yaml"
+    over.write_text("families: [LS, BT]\ns2: {bootstrap_shards: 1}\n")
+    _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
+    planners = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm"]
+    t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")
+    assert sorted(t2.iloc[:, 0]) == sorted(planners) or sorted(t2["planner"]) == sorted(planners)
+    for name in ("table2", "table3", "table5"):
+        for ext in ("md", "csv", "tex"):
+            assert (tmp_path / f"reports/tables/{name}.{ext}").stat().st_size > 0
+    assert (tmp_path / "reports/tables/comparison.md").exists()
+    for fam in ("LS", "BT"):
+        ids = list(pd.read_parquet(tmp_path / f"data/instances/{fam}/eval.parquet")["instance_id"])
+        for p in planners:
+            res = pd.read_parquet(tmp_path / f"data/results/{fam}/{p}.parquet")
+            trj = pd.read_parquet(tmp_path / f"data/trajectories/{fam}/{p}.parquet")
+            assert list(res["instance_id"]) == ids and list(trj["instance_id"]) == ids
+            assert (res["planner"] == p).all()
+            assert set(RESULT_COLUMNS) <= set(res.columns)
+            # every success recorded passes the strict check again
+            scs = {s.instance_id: s for s in read_instances(tmp_path / f"data/instances/{fam}/eval.parquet")}
+            for r, t in zip(res.itertuples(), trj.itertuples()):
+                if r.success:
+                    assert verify(scs[r.instance_id], np.stack([t.x, t.y], axis=1)).success
+    # restarting after completion redoes nothing
+    assert "Nothing to be done" in _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml", "config/ci.yaml").stdout

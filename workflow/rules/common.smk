@@ -1,5 +1,6 @@
 # Shared helpers: config-driven wildcards and the config files handed to the CLI.
 import json
+import re
 from pathlib import Path
 
 FAMILIES = list(config["families"])

@@ -15,3 +15,22 @@ rule family_figure:
 rule family_figures:
     input:
         expand("reports/figures/families/{family}.png", family=FAMILIES),
+
+
+TABLES = ["table2", "table3"] + (["table5"] if {"DMP-MPC", "DMP-Warm"} <= set(PLANNERS) else [])
+
+
+rule tables:
+    input:
+        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+    output:
+        expand("reports/tables/{table}.{ext}", table=TABLES, ext=["md", "csv", "tex"]),
+        "reports/tables/comparison.md",
+    params:
+        families=" ".join(FAMILIES),
+        planners=" ".join(PLANNERS),
+    log:
+        "logs/reports/tables.log",
+    shell:
+        "dualmp tables --results-dir data/results --families {params.families} "
+        "--planners {params.planners} --out reports/tables > {log} 2>&1"

@@ -7,6 +7,7 @@ def family_files(fam):
         *expand("data/instances/{family}/{split}.parquet", family=[fam], split=SPLITS),
         *expand("data/demos/{family}/{teacher}.parquet", family=[fam], teacher=TEACHERS),
         *expand("data/models/{family}/{teacher}/base.pt", family=[fam], teacher=TEACHERS),
+        *expand("data/results/{family}/{planner}.parquet", family=[fam], planner=PLANNERS),
     ]
 
 

@@ -59,7 +59,7 @@ definitions:
           keep_start_goal: {type: number, minimum: 0}
           keep_between: {type: number, minimum: 0}
           place_tries: {type: integer, minimum: 1}
-required: [families, splits, max_draws, robot, drift, family_params, s2, s1]
+required: [families, splits, max_draws, robot, drift, family_params, s2, s1, evaluate, dual]
 properties:
   families:
     type: array
@@ -186,3 +186,23 @@ properties:
           lr: {type: number, exclusiveMinimum: 0}
           batch_size: {type: integer, minimum: 1}
           seed: {type: integer, minimum: 0}
+  evaluate:
+    type: object
+    additionalProperties: false
+    required: [planners, shards, nn_teacher]
+    properties:
+      planners:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm, DMP-CBF-Gate, DMP-MPC-Gate, DMP-Warm-Gate]}
+      shards: {type: integer, minimum: 1}
+      nn_teacher: {enum: [cbf, mpc]}
+  dual:
+    type: object
+    additionalProperties: false
+    properties:
+      threshold: {type: number, exclusiveMinimum: 0, maximum: 1}
+      time_quantile: {type: number, minimum: 0, maximum: 1}
+      time_neighbours: {type: integer, minimum: 1}
+      budget_factor: {type: number, exclusiveMinimum: 0}

@@ -1,0 +1,64 @@
+# Stage 4: every Table-1 configuration on the eval split, sharded, then gathered.
+
+PLANNERS = list(config["evaluate"]["planners"])
+EVAL_SHARDS = int(config["evaluate"]["shards"])
+
+
+wildcard_constraints:
+    planner="|".join(re.escape(p) for p in PLANNERS),
+
+
+def s1_teacher(planner):
+    """The teacher of the configuration's S1 policy (None for the S2-only planners)."""
+    base = planner.removesuffix("-Gate")
+    if base == "NN":
+        return config["evaluate"]["nn_teacher"]
+    return {"DMP-CBF": "cbf", "DMP-MPC": "mpc", "DMP-Warm": "mpc"}.get(base)
+
+
+def s1_model(w):
+    t = s1_teacher(w.planner)
+    return [] if t is None else [f"data/models/{w.family}/{t}/base.pt"]
+
+
+rule evaluate_shard:
+    input:
+        instances="data/instances/{family}/eval.parquet",
+        model=s1_model,
+    output:
+        results="data/eval/{family}/{planner}/results_{shard}.parquet",
+        trajectories="data/eval/{family}/{planner}/trajectories_{shard}.parquet",
+    params:
+        model=lambda w, input: f"--model {input.model[0]}" if input.model else "",
+        nshards=EVAL_SHARDS,
+        # rerun triggers: the settings this configuration uses
+        s2_cfg=canon(config["s2"]),
+        dual_cfg=canon(config["dual"]),
+    log:
+        "logs/eval/{family}/{planner}/shard_{shard}.log",
+    benchmark:
+        "benchmarks/eval/{family}/{planner}/shard_{shard}.tsv"
+    shell:
+        "dualmp solve --instances {input.instances} --planner {wildcards.planner} {params.model} "
+        "--shard {wildcards.shard}/{params.nshards} --config {CONFIGFILES} "
+        "--out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
+
+
+rule gather_eval:
+    input:
+        instances="data/instances/{family}/eval.parquet",
+        results=expand("data/eval/{{family}}/{{planner}}/results_{k}.parquet", k=range(EVAL_SHARDS)),
+        trajectories=expand("data/eval/{{family}}/{{planner}}/trajectories_{k}.parquet", k=range(EVAL_SHARDS)),
+    output:
+        results="data/results/{family}/{planner}.parquet",
+        trajectories="data/trajectories/{family}/{planner}.parquet",
+    log:
+        "logs/gather/{family}/{planner}.log",
+    shell:
+        "dualmp gather --instances {input.instances} --results {input.results} --out {output.results} "
+        "--trajectories {input.trajectories} --trajectories-out {output.trajectories} > {log} 2>&1"
+
+
+rule results:
+    input:
+        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
