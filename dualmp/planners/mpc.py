@@ -31,7 +31,7 @@ reported separately as `build_time_s`.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 import hashlib
 import inspect
 import math
@@ -70,6 +70,8 @@ class MPCSettings:
     margin: float = 0.32  # distance model: keep the centre this far from the bare rectangle
     inflate: float = 0.32  # superellipse model: inflation of the rectangles
     exponent: int = 10
+    w_clear: float = 1000.0  # (ours) comfort cost on clearance below margin + clear_extra (η_clear)
+    clear_extra: float = 0.18
     n_obstacles: int = 8  # K slots (ours; the authors passed every rectangle)
     w_slack_l1: float = 1.0e5  # (ours; exact-penalty size, so the soft constraints act hard when they can)
     w_slack_l2: float = 1.0e4
@@ -83,14 +85,20 @@ class MPCSettings:
     max_iter: int = 50
     tol: float = 1.0e-4
     mu_init: float = 1.0e-2
-    rti_iters: int = 1  # SQP iterations per step for "sqp_rti"
-    rti_qpsol: str = "qrqp"  # QP solver of "sqp_rti": qrqp | hpipm | osqp
+    rti_iters: int = 2  # SQP iterations per step for "sqp_rti"
+    rti_qpsol: str = "hpipm"  # QP solver of "sqp_rti": hpipm | qrqp | osqp
     max_fallback: int = 10  # consecutive failed solves tolerated (shifted plan)
     rescue_du_max: float = 80.0  # (ours) re-solve a failed step with this rate bound (2·u_max/dt: none)
     safety_check: bool = True  # (ours) reject a first control whose next segment collides
     # compile the NLP functions with the system C compiler (cached on disk, see
     # build_nlp); DUALMP_MPC_JIT=0 turns the default off (e.g. for quick tests)
     jit: bool = field(default_factory=lambda: os.environ.get("DUALMP_MPC_JIT", "1") != "0")
+
+
+# the settings that shape the NLP or its solver (the rest act in the controller)
+NLP_FIELDS = ("horizon", "w_pos", "w_u", "w_du", "w_term", "obstacle_model", "margin", "inflate",
+              "exponent", "w_clear", "clear_extra", "n_obstacles", "w_slack_l1", "w_slack_l2", "max_iter", "tol", "mu_init",
+              "rti_iters", "rti_qpsol", "jit")
 
 
 # ---------------------------------------------------------------- NLP build
@@ -190,9 +198,12 @@ def _cache_path(key: tuple) -> Path:
     the settings, dt, the CasADi version and the source of the NLP code."""
     import casadi as ca
 
-    src = "".join(inspect.getsource(f) for f in (
-        build_nlp, _build_nlp, _solver_options, _h_distance, _h_superellipse, mpc_step_function,
-        step_casadi, drift_casadi, dynamics._field))
+    try:
+        src = "".join(inspect.getsource(f) for f in (
+            build_nlp, _build_nlp, _solver_options, _h_distance, _h_superellipse, mpc_step_function,
+            step_casadi, drift_casadi, dynamics._field))
+    except (OSError, TypeError):  # no source available: key on the file contents instead
+        src = Path(__file__).read_bytes().hex() + Path(dynamics.__file__).read_bytes().hex()
     digest = hashlib.sha256(repr((key, ca.__version__, src)).encode()).hexdigest()[:16]
     root = Path(os.environ.get("DUALMP_CACHE_DIR", Path.home() / ".cache" / "dualmp"))
     return root / f"mpc_{key[0]}_{digest}.casadi"
@@ -205,7 +216,7 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
     (once per machine, ~15-40 s) and the solver is stored under
     $DUALMP_CACHE_DIR (default ~/.cache/dualmp), so later processes load it in
     a fraction of a second; without a C compiler it falls back to the SX VM."""
-    key = (solver, repr(asdict(settings)), float(dt))
+    key = (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
     if key in _CACHE:
         return _CACHE[key]
     t0 = time.perf_counter()
@@ -224,11 +235,18 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
             except Exception:  # a stale or truncated cache file: rebuild it
                 sol = None
         if sol is None:
-            sol = _build_nlp(solver, S, dt).solver
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            sol.save(str(tmp))
-            os.replace(tmp, path)  # atomic: concurrent builders never see half a file
+            try:
+                sol = _build_nlp(solver, S, dt).solver
+            except Exception:  # the compiler failed: the SX virtual machine still works
+                sol = _build_nlp(solver, replace(S, jit=False), dt).solver
+            else:
+                try:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                    sol.save(str(tmp))
+                    os.replace(tmp, path)  # atomic: concurrent builders never see half a file
+                except OSError:  # read-only cache: keep the compiled solver for this process
+                    pass
         out = replace(meta, solver=sol)
     else:
         out = _build_nlp(solver, S, dt)
@@ -271,7 +289,10 @@ def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool 
         # structure detection), then the path rows, functions of (z_k, v_k) only
         g.append(Zn - Zn_expr); eq += [True] * 4
         for j in range(K):
-            g.append(h(Zn_expr[0:2], j) + V[2]); eq.append(False)
+            hj = h(Zn_expr[0:2], j)
+            g.append(hj + V[2]); eq.append(False)
+            if S.w_clear > 0:  # comfort: prefer `clear_extra` more than the hard margin
+                J += S.w_clear * ca.fmax(S.clear_extra - hj, 0) ** 2
         J += S.w_du * ca.sumsqr(V[0:2]) + S.w_slack_l1 * V[2] + S.w_slack_l2 * V[2] ** 2
         wp = S.w_term if k == N - 1 else S.w_pos
         J += wp * ca.sumsqr(Zn[0:2] - refs[:, k]) + S.w_u * ca.sumsqr(Zn[2:4])
