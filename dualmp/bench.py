@@ -39,6 +39,21 @@ def _step_times(stats: dict) -> tuple[float, float]:
     return math.nan, math.nan
 
 
+def _bench_rows(planner, scs: list, family: str, variant: str, budget_s: float, **extra) -> list[dict]:
+    """Plan each instance once; strict success, wall time and per-step solver times."""
+    rows = []
+    for sc in scs:
+        ro = solve_one(planner, sc, budget_s)
+        med, p90 = _step_times(ro.stats)
+        rows.append({
+            "family": family, "variant": variant, "instance_id": sc.instance_id,
+            "success": bool(verify(sc, ro.states).success), "status": ro.status,
+            "runtime_ms": 1e3 * ro.wall_time_s, "steps": ro.steps,
+            "step_median_ms": med, "step_p90_ms": p90, **extra,
+        })
+    return rows
+
+
 def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, variants: list[str],
              budget_s: float, log=print) -> pd.DataFrame:
     """One row per (variant, instance): strict success, planning ms, per-step solve ms."""
@@ -52,16 +67,7 @@ def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, varian
                 vcfg["s2"]["mpc"] = {**cfg["s2"].get("mpc", {}), "solver": solver}
             planner = make_planner(name, vcfg)
             build = planner.prepare() if hasattr(planner, "prepare") else 0.0
-            for sc in scs:
-                ro = solve_one(planner, sc, budget_s)
-                med, p90 = _step_times(ro.stats)
-                rows.append({
-                    "family": fam, "variant": var, "instance_id": sc.instance_id,
-                    "success": bool(verify(sc, ro.states).success), "status": ro.status,
-                    "runtime_ms": 1e3 * ro.wall_time_s, "steps": ro.steps,
-                    "step_median_ms": med, "step_p90_ms": p90,
-                    "build_s": build,
-                })
+            rows += _bench_rows(planner, scs, fam, var, budget_s, build_s=build)
             d = pd.DataFrame([r for r in rows if r["family"] == fam and r["variant"] == var])
             log(f"{fam} {var}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.0f} ms")
     return pd.DataFrame(rows)
@@ -123,3 +129,72 @@ def run_s2(args, cfg: dict, log=print) -> None:
     df = bench_s2(Path(args.instances_dir), fams, args.n, cfg, args.variants, args.timeout, log)
     write_s2_report(df, Path(args.out), cfg, args.n, time.perf_counter() - t0)
     log(f"wrote {args.out}")
+
+
+# Paper Table 3 NN row (success %, mean planning ms) and appendix training times (s).
+PAPER_NN = {"success": dict(LS=82.8, DC=74.4, SW=12.0, MB=19.2, LSM=13.0, BT=17.0),
+            "ms": dict(LS=112, DC=135, SW=230, MB=255, LSM=460, BT=185),
+            "train_s": dict(LS=6, DC=84, SW=18, MB=27, LSM=90, BT=2)}
+
+
+def _training_seconds(log_csv: Path) -> float:
+    """Total training time recorded in a model's per-epoch log."""
+    try:
+        return float(pd.read_csv(log_csv)["seconds"].sum())
+    except (FileNotFoundError, KeyError):
+        return math.nan
+
+
+def run_s1(args, cfg: dict, log=print) -> None:
+    """NN alone (each teacher's base model) on the first N eval instances per family."""
+    from .solve import make_planner
+
+    t0 = time.perf_counter()
+    fams = args.families or list(cfg["families"])
+    rows = []
+    for fam in fams:
+        scs = read_instances(Path(args.instances_dir) / fam / "eval.parquet")[: args.n]
+        for teacher in ("cbf", "mpc"):
+            mdir = Path(args.models_dir) / fam / teacher
+            planner = make_planner("NN", cfg, str(mdir / "base.pt"))
+            train_s = _training_seconds(mdir / "base_training.csv")
+            demos = pd.read_parquet(Path(args.demos_dir) / fam / f"{teacher}.parquet", columns=["instance_id"])
+            r = _bench_rows(planner, scs, fam, f"NN-{teacher}", args.timeout, train_s=train_s,
+                            demo_rows=len(demos), demo_trajectories=demos["instance_id"].nunique())
+            rows += r
+            d = pd.DataFrame(r)
+            log(f"{fam} NN-{teacher}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.1f} ms, "
+                f"trained in {train_s:.0f} s")
+    df = pd.DataFrame(rows)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    g = df.groupby(["variant", "family"], sort=False).agg(
+        n=("success", "size"), success=("success", "mean"), mean_ms=("runtime_ms", "mean"),
+        median_ms=("runtime_ms", "median"), p90_ms=("runtime_ms", lambda v: np.percentile(v, 90)),
+        train_s=("train_s", "first"), demo_rows=("demo_rows", "first"),
+        demo_trajectories=("demo_trajectories", "first")).reset_index()
+    lines = [
+        "# System-1 benchmark (`dualmp bench s1`)", "",
+        f"NN alone (the base model of each teacher, `data/models/{{family}}/{{teacher}}/base.pt`) on the first "
+        f"{args.n} eval instances per family, one thread, {platform.machine()}, Python {platform.python_version()}. "
+        f"Wall time {(time.perf_counter() - t0) / 60:.1f} min. Success is the strict check. Training time is the "
+        "sum of the per-epoch times in the model's training log (one thread; data preparation excluded).", "",
+        "Targets (issue): NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
+        "| model | family | n | success % | paper % | mean ms | median ms | p90 ms | paper ms | train s | paper train s | demos (traj / rows) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in g.itertuples(index=False):
+        ps, pm, pt = PAPER_NN["success"][r.family], PAPER_NN["ms"][r.family], PAPER_NN["train_s"][r.family]
+        lines.append(
+            f"| {r.variant} | {r.family} | {r.n} | {100 * r.success:.1f} {'✓' if 100 * r.success >= ps else '✗'} | {ps} | "
+            f"{r.mean_ms:.1f} {'✓' if r.mean_ms <= 25 else '✗'} | {r.median_ms:.1f} | {r.p90_ms:.1f} | {pm} | "
+            f"{r.train_s:.0f} {'✓' if r.train_s <= 120 else '✗'} | {pt} | {r.demo_trajectories} / {r.demo_rows} |")
+    fails = df[~df.success].groupby(["variant", "family", "status"]).size()
+    lines += ["", "## Failures by status", "", "| model | family | status | count |", "| --- | --- | --- | --- |"]
+    lines += [f"| {v} | {f} | {st} | {c} |" for (v, f, st), c in fails.items()]
+    import yaml
+
+    lines += ["", "## Training config used (`s1`)", "", "```yaml", yaml.safe_dump(cfg.get("s1", {}), sort_keys=True).strip(), "```", ""]
+    out.write_text("\n".join(lines))
+    df.to_csv(out.with_suffix(".csv"), index=False)
+    log(f"wrote {out}")

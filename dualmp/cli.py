@@ -195,10 +195,15 @@ def cmd_bench(a: argparse.Namespace) -> None:
 
     single_thread()
     cfg = cfgmod.load(a.config)
+    a.out = a.out or f"reports/bench/{a.what}.md"
     if a.what == "s2":
         from .bench import run_s2
 
         run_s2(a, cfg, log=_log)
+    elif a.what == "s1":
+        from .bench import run_s1
+
+        run_s1(a, cfg, log=_log)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -263,14 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers side by side")
-    s.add_argument("what", choices=["s2"])
+    s.add_argument("what", choices=["s2", "s1"])
     s.add_argument("--config", nargs="+", default=["config/config.yaml"])
     s.add_argument("--instances-dir", default="data/instances")
     s.add_argument("--families", nargs="+")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
     s.add_argument("--variants", nargs="+", default=["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"])
     s.add_argument("--timeout", type=float, default=60.0)
-    s.add_argument("--out", default="reports/bench/s2.md")
+    s.add_argument("--models-dir", default="data/models", help="s1: base models")
+    s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
+    s.add_argument("--out", help="report (default reports/bench/{s1,s2}.md)")
     s.set_defaults(func=cmd_bench)
     return p
 

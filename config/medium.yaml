@@ -1,0 +1,6 @@
+# Medium scale (the committed reports/ run): paper-scale training sets (100 per
+# family) and bootstrap, 100 eval instances per family (the first 100 of the
+# paper's 500: instance streams depend only on the index).
+#   snakemake -j2 all --configfile config/medium.yaml
+splits:
+  eval: {count: 100, seed: 8}
