@@ -157,3 +157,38 @@ def test_escape_tier_frees_a_robot_pinned_by_drift():
     assert v is not None and v[0] == -sc.u_max
     xn = _next(sc)(x, v[None])
     assert segment_rect_distance(x[None], xn, sc.obstacles).min() >= sc.body_radius
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 1_000_000))
+def test_scalar_segment_test_agrees_with_the_exact_distance(seed):
+    from dualmp.planners.neural import segment_hits
+
+    rng = np.random.default_rng(seed)
+    c, h = rng.uniform(-2, 2, 2), rng.uniform(0.05, 1.5, 2)
+    rect = np.array([c[0] - h[0], c[1] - h[1], c[0] + h[0], c[1] + h[1]])
+    a = rng.uniform(-3, 3, 2)
+    b = a + (rng.normal(0, 0.3, 2) if seed % 3 else np.zeros(2))  # some degenerate segments
+    r = 0.25
+    d = float(segment_rect_distance(a[None], b[None], rect[None])[0, 0])
+    hit = segment_hits(*a, *b, rect, r)
+    if abs(d - r) > 1e-9:  # away from the tie the two must agree exactly
+        assert hit == (d < r), (d, hit)
+    else:
+        assert hit  # conservative at the tie
+
+
+def test_stall_rules():
+    """A policy that never changes its (zero) control drifts into the sink and rests
+    there: the movement rule stops it; the optional progress rule stops it sooner."""
+    m = S1Policy(ModelConfig())
+    with torch.no_grad():
+        for p in m.parameters():
+            p.zero_()
+    sc = Scenario(bounds=(-10, 10, -10, 10), start=(-5, -5), goal=(8, 8), obstacles=np.zeros((0, 4)),
+                  drift=Drift("sink", a=0.8, b=0.8, shear=0.0))
+    a = NeuralPlanner(m).plan(sc)
+    b = NeuralPlanner(m, progress_window=40).plan(sc)
+    assert a.status == b.status == "stalled"
+    assert "moved less than" in a.error and "no progress" in b.error
+    assert b.steps < a.steps and np.allclose(a.controls, 0.0)

@@ -14,22 +14,28 @@ Safety filter (paper §Neural S1, DESIGN §6): candidates in tiers
     6. zero
     7. (ours, ``escape=True``) full-authority controls in 16 directions
 
-
-each clipped to the control box; a candidate is admissible when its next
+each clipped to the control box.  A candidate is admissible when its next
 segment keeps the robot disc clear of every rectangle (exact segment–rectangle
-distance ≥ r_body + 1e-9) and its end state lies in the workspace.  The first
-non-empty tier wins; within it the candidate closest to the proposal, ties
-broken by the distance to the goal after the step.  When no candidate is
-admissible the rollout stops ("infeasible").
+distance at least r_body + 1e-9; a 1-Lipschitz bound clears far rectangles, the exact
+test runs on the near ones) and its end state lies in the workspace.  The
+first non-empty tier wins; within it the candidate closest to the proposal,
+ties broken by the distance to the goal after the step.  When no candidate is
+admissible the rollout stops ("infeasible").  The whole rollout is verified
+again at the end with ``geometry.path_clearance`` (every segment, exact).
 
 Tier 7 is our addition: the paper's tiers rotate and scale the *proposal*, so
 a slow proposal near a wall under strong drift leaves no admissible candidate
-although a full-authority control would escape.  The tier is only reached
-when tiers 1–6 are all inadmissible, so it changes nothing else; on the first
-100 eval instances it lifted CBF-taught S1 success from 53 % to 69 % (MB),
-77 → 82 % (DC), 30 → 38 % (SW) (docs/s1.md).  ``escape=False`` gives the
-paper's filter.  The whole rollout is verified
-again at the end with ``geometry.path_clearance`` (every segment, exact).
+although a full-authority control would escape.  It is reached only when
+tiers 1–6 are all inadmissible, so it changes nothing else (docs/s1.md has
+the effect per family); ``escape=False`` gives the paper's filter.
+
+Early stops (besides goal, horizon and budget): "stalled" when the robot moved
+less than 0.15 m in 160 steps (as ``run_closed_loop``) and, only with
+``progress_window=W`` (off by default, as in the paper), when it did not get
+``progress_distance`` (0.25 m) closer to the goal than its best within W
+steps.  W = 240 roughly halves the time spent on failing rollouts (an S1 that
+fails fast hands over to S2 sooner) but also cuts rollouts that would have
+succeeded after a long detour (docs/s1.md: −2 to −11 points of success).
 
 Confidence = ½ (1 − fraction of steps where the filter replaced the proposal)
 + ½ progress, progress = clip(1 − |x_T − g| / |x_0 − g|, 0, 1) (1 when the
@@ -54,7 +60,45 @@ from ..learning.train import load_checkpoint, model_from_checkpoint
 from .base import LoopSettings, Rollout
 
 CLEARANCE_EPS = 1e-9
+H_NEVER = 10**9  # a window longer than any horizon: the rule is off
 _TOKENS = itertools.count()
+
+
+def segment_hits(ax: float, ay: float, bx: float, by: float, rect, r: float) -> bool:
+    """True unless the segment a–b keeps a distance > r from the rectangle (scalar maths).
+
+    The segment comes within r of the box exactly when it meets the box grown by r
+    (the union of the box widened in x, the box heightened in y and four corner
+    discs); the closed sets make the test conservative at distance exactly r.
+    """
+    x1, y1, x2, y2 = rect
+    dx, dy = bx - ax, by - ay
+    for lo_x, lo_y, hi_x, hi_y in ((x1 - r, y1, x2 + r, y2), (x1, y1 - r, x2, y2 + r)):
+        t0, t1, hit = 0.0, 1.0, True
+        for p, q in ((-dx, ax - lo_x), (dx, hi_x - ax), (-dy, ay - lo_y), (dy, hi_y - ay)):
+            if p == 0.0:
+                if q < 0.0:
+                    hit = False
+                    break
+            else:
+                t = q / p
+                if p < 0.0:
+                    t0 = max(t0, t)
+                else:
+                    t1 = min(t1, t)
+                if t0 > t1:
+                    hit = False
+                    break
+        if hit:
+            return True
+    L2 = dx * dx + dy * dy
+    r2 = r * r
+    for cx, cy in ((x1, y1), (x2, y1), (x2, y2), (x1, y2)):
+        t = 0.0 if L2 == 0.0 else min(1.0, max(0.0, ((cx - ax) * dx + (cy - ay) * dy) / L2))
+        ex, ey = ax + t * dx - cx, ay + t * dy - cy
+        if ex * ex + ey * ey <= r2:
+            return True
+    return False
 
 
 def _tier_angles() -> list[list[float]]:
@@ -73,6 +117,7 @@ class SafetyFilter:
         self.c = 0.5 * (r[:, :2] + r[:, 2:])
         self.h = 0.5 * (r[:, 2:] - r[:, :2])
         self.need = scenario.body_radius + CLEARANCE_EPS
+        self.rect_list = [tuple(float(v) for v in q) for q in r]
         self.coef = scenario.coef
         small, large = _tier_angles()
         def rot(angles: list[float]) -> np.ndarray:
@@ -98,10 +143,15 @@ class SafetyFilter:
         db = self.point_dist(xn)
         L = np.linalg.norm(xn - x[None], axis=1)
         # 1-Lipschitz bound: dist(segment, R) >= (d(a) + d(b) - L) / 2
-        close = (da + db - L[:, None]) * 0.5 < self.need  # (K, M): only these pairs need the exact test
-        unsure = close.any(axis=1) & ok
-        if unsure.any():
-            k = np.flatnonzero(unsure)
+        close = ((da + db - L[:, None]) * 0.5 < self.need) & ok[:, None]  # (K, M): pairs needing the exact test
+        ks, ms = np.nonzero(close)
+        if len(ks) <= 16:  # a few pairs: scalar tests
+            need = self.need
+            for k, m in zip(ks.tolist(), ms.tolist()):
+                if ok[k] and segment_hits(x[0], x[1], xn[k, 0], xn[k, 1], self.rect_list[m], need):
+                    ok[k] = False
+        else:
+            k = np.flatnonzero(close.any(axis=1))
             cols = np.flatnonzero(close[k].any(axis=0))
             d = segment_rect_distance(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols]).min(axis=1)
             ok[k] = d >= self.need
@@ -123,20 +173,16 @@ class SafetyFilter:
 
     def choose(self, x: np.ndarray, u: np.ndarray, next_state) -> np.ndarray | None:
         """The filtered control for proposal u: u itself when admissible, else the best
-        of the first non-empty tier (None when no candidate is admissible)."""
+        of the first non-empty tier (None when no candidate is admissible).  Tiers are
+        checked one at a time: most interventions end at the small rotations."""
         tiers, keys = self.candidates(x, u)
-        allc = np.concatenate(tiers)
-        xn = next_state(x, allc)
-        ok = self.admissible(x, xn)
-        start = 0
+        dx = self.point_dist(x[None]) if len(self.rects) else None
         for t, k in zip(tiers, keys):
-            sl = slice(start, start + len(t))
-            start += len(t)
-            m = ok[sl]
+            xn = next_state(x, t)
+            m = self.admissible(x, xn, dx)
             if m.any():
-                gd = np.linalg.norm(xn[sl] - self.sc.goal[None], axis=1)
-                score = np.where(m, k + 1e-3 * gd, np.inf)
-                return t[int(np.argmin(score))]
+                gd = np.linalg.norm(xn - self.sc.goal[None], axis=1)
+                return t[int(np.argmin(np.where(m, k + 1e-3 * gd, np.inf)))]
         return None
 
 
@@ -146,7 +192,7 @@ class NeuralPlanner:
     name = "NN"
 
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
-                 settings: LoopSettings | None = None, progress_window: int = 240,
+                 settings: LoopSettings | None = None, progress_window: int | None = None,
                  progress_distance: float = 0.25, escape: bool = True) -> None:
         torch.set_num_threads(1)
         if isinstance(model, S1Policy):
@@ -157,10 +203,17 @@ class NeuralPlanner:
         self.L = self.model.cfg.context_len
         self.settings = settings or LoopSettings()
         self._net = self.model.frozen_delta_u()
-        self.progress_window, self.progress_distance = int(progress_window), float(progress_distance)
+        self.progress_window = int(progress_window) if progress_window else H_NEVER
+        self.progress_distance = float(progress_distance)
+
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
         self.escape = bool(escape)
+        cfg = self.model.cfg
+        self._np_ctx = np.zeros((1, cfg.context_len, 2), dtype=np.float32)
+        self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
+        self._np_goal = np.zeros((1, cfg.goal_dim), dtype=np.float32)
+        self._t_ctx, self._t_dyn, self._t_goal = (torch.from_numpy(a) for a in (self._np_ctx, self._np_dyn, self._np_goal))
 
     # ------------------------------------------------------------ per scenario
     def _prepare(self, scenario: Scenario) -> dict:
@@ -183,12 +236,14 @@ class NeuralPlanner:
         f = compute_features(hist[None], prep["goal"], prep["coef"], prep["static"])
         if self.trace is not None:
             self.trace.append(f)
+        # write into fixed float32 buffers that torch tensors share (no per-call tensor allocation)
+        np.copyto(self._np_ctx, f.ctx)
+        np.copyto(self._np_dyn, f.dyn)
+        np.copyto(self._np_goal, f.goal)
         with torch.inference_mode():
-            du = self._net(torch.from_numpy(f.ctx.astype(np.float32)), torch.from_numpy(f.dyn.astype(np.float32)),
-                           torch.from_numpy(f.goal.astype(np.float32)), prep["sit_code"])
-        dux, duy = float(du[0, 0]), float(du[0, 1])
+            du = self._net(self._t_ctx, self._t_dyn, self._t_goal, prep["sit_code"]).tolist()[0]
         c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
-        return np.array([u_prev[0] + c * dux - s * duy, u_prev[1] + s * dux + c * duy])
+        return np.array([u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]])
 
     # ------------------------------------------------------------ rollout
     def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
@@ -210,6 +265,7 @@ class NeuralPlanner:
         xmin, xmax, ymin, ymax = sc.bounds
         tol2 = float(sc.goal_tol) ** 2
         has_rects = len(filt.rects) > 0
+        rect_list = filt.rect_list
         need = filt.need
         tanh, sin, hypot = math.tanh, math.sin, math.hypot
 
@@ -251,10 +307,12 @@ class NeuralPlanner:
             ok = xmin <= n0 <= xmax and ymin <= n1 <= ymax
             db = None
             if ok and has_rects:
-                xn = np.array([[n0, n1]])
-                db = filt.point_dist(xn)
-                if float(((dx + db) * 0.5).min()) - 0.5 * hypot(n0 - x0, n1 - x1) < need:
-                    ok = bool(filt.admissible(np.array([x0, x1]), xn, dx)[0])
+                db = filt.point_dist(np.array([[n0, n1]]))
+                close = np.flatnonzero(((dx + db) * 0.5)[0] - 0.5 * hypot(n0 - x0, n1 - x1) < need)
+                for k in close:  # exact test on the few rectangles the bound cannot clear
+                    if segment_hits(x0, x1, n0, n1, rect_list[k], need):
+                        ok = False
+                        break
             if ok:
                 a0, a1 = ux, uy
             else:
@@ -284,6 +342,7 @@ class NeuralPlanner:
             if T - best_t >= pw:
                 status, err = "stalled", f"no progress of {self.progress_distance} m toward the goal in {pw} steps"
                 break
+
         else:
             if (x0 - gx) ** 2 + (x1 - gy) ** 2 <= tol2:
                 status, err = "reached", ""
