@@ -169,3 +169,17 @@ def test_a_failed_solve_is_rescued_without_the_rate_bound(monkeypatch):
     assert ro.stats["n_rescued"] == ro.steps and ro.stats["n_fallback_steps"] == 0
     assert seen[0::2] == [planner.settings.du_max] * ro.steps
     assert seen[1::2] == [planner.settings.rescue_du_max] * ro.steps
+
+
+def test_compiled_solver_cache_is_keyed_by_the_nlp_only(monkeypatch, tmp_path):
+    """Controller-only settings share a compiled solver; NLP settings do not."""
+    monkeypatch.setenv("DUALMP_CACHE_DIR", str(tmp_path))
+    def key(s):
+        return mpcmod.nlp_key("fatrop", s, 0.075)
+
+    base = mpcmod.MPCSettings(jit=True)
+    p0 = mpcmod._cache_path(key(base))
+    assert p0.parent == tmp_path and p0.name.startswith("mpc_fatrop_")
+    assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, replan_deviation=2.0, max_fallback=3))) == p0
+    assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, w_pos=10.0))) != p0
+    assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, n_obstacles=4))) != p0

@@ -9,9 +9,12 @@ Formulation (DESIGN §6, the authors' acados settings as the starting point):
 * stage k constrains the *next* position p_{k+1} = F(z_k, v_k) against K
   obstacle slots, softly: h_j(p_{k+1}) + s_k >= 0.  Writing the path rows on
   (z_k, v_k) keeps the stage-wise structure fatrop's detection needs;
-* cost: w_pos‖p_k − r_k‖² + w_u‖u_k‖² + w_du‖du_k‖² + w_s1·s + w_s2·s²,
-  terminal w_term‖p_N − r_N‖², where r_k lies ref_spacing·k ahead along the
-  guidance route from the robot's (windowed) projection on it.
+* cost: w_pos‖p_k − r_k‖² + w_u‖u_k‖² + w_du‖du_k‖² + w_s1·s + w_s2·s²
+  + w_clear·Σ_j max(clear_extra − h_j, 0)², terminal w_term‖p_N − r_N‖², where
+  r_k lies ref_spacing·k ahead along the guidance route from the robot's
+  (windowed) projection on it.  The exact-penalty-sized w_s1 makes the soft
+  constraints hard whenever they can be; the comfort term (ours) keeps the
+  disc a body radius clear where there is room, which is what η_clear scores.
 
 Obstacle models (`obstacle_model`):
 * "distance" (default, ours): h = signed distance to the bare rectangle minus
@@ -19,15 +22,28 @@ Obstacle models (`obstacle_model`):
 * "superellipse" (the authors'): h = min(a, b)·(‖(Δx/a, Δy/b)‖₁₀ − 1) around
   the rectangle inflated by `inflate` (0.32).  Its corners hug elongated
   rectangles (a 13 × 2 barrier: the superellipse passes 0.05 m from the real
-  corner), so under our strict check it collides on walls; see docs.
+  corner), so under our strict check it collides on walls (LSM 80 % vs 100 %).
 
 One NLP serves every scenario: the current state enters through the bounds of
 z_0; the drift coefficients, K obstacle rectangles and N reference points are
-NLP parameters.  With more than K rectangles the K nearest to the look-ahead
-window are used (slots kept stable between steps so the warm start stays
-meaningful); fewer are padded with far-away dummies.  Solvers are cached per
-process and per (solver, settings, dt): build/compile time is paid once and
-reported separately as `build_time_s`.
+NLP parameters.  With more than K rectangles the K nearest to the robot, its
+references and its last plan are used (slots kept stable between steps so the
+warm start stays meaningful); fewer are padded with far-away dummies.  Solvers
+are cached per process and per (solver, NLP settings, dt), JIT-compiled ones
+also on disk (see `build_nlp`): build/compile time is paid once and reported
+separately as `build_time_s`, outside the rollout's wall time.
+
+Per step the controller (ours, around the authors' NLP): warm-starts from the
+shifted previous primal (multipliers too for IPOPT; fatrop ignores them);
+re-routes from the robot when drift pushed it `replan_deviation` off the route;
+re-seeds from the route when progress stalls (a shifted plan can sit in a local
+minimum along a wall); lets the very first control ignore the rate bound (no
+control was applied before it); on a failed or unsafe solve re-solves once
+without the rate bound (a bound of the MPC, not of the robot), then falls back
+to the shifted previous plan, and gives up (status "infeasible") after
+`max_fallback` failures in a row or when no safe control is left.  A cheap
+sampled check rejects a first control whose next segment would hit a rectangle.
+See docs/mpc.md for the measured numbers.
 """
 from __future__ import annotations
 
@@ -97,8 +113,8 @@ class MPCSettings:
 
 # the settings that shape the NLP or its solver (the rest act in the controller)
 NLP_FIELDS = ("horizon", "w_pos", "w_u", "w_du", "w_term", "obstacle_model", "margin", "inflate",
-              "exponent", "w_clear", "clear_extra", "n_obstacles", "w_slack_l1", "w_slack_l2", "max_iter", "tol", "mu_init",
-              "rti_iters", "rti_qpsol", "jit")
+              "exponent", "w_clear", "clear_extra", "n_obstacles", "w_slack_l1", "w_slack_l2",
+              "max_iter", "tol", "mu_init", "rti_iters", "rti_qpsol", "jit")
 
 
 # ---------------------------------------------------------------- NLP build
@@ -193,6 +209,11 @@ def _solver_options(solver: str, S: MPCSettings, eq: list[bool]) -> tuple[str, d
     raise ValueError(f"unknown MPC solver {solver!r}; expected one of {SOLVERS}")
 
 
+def nlp_key(solver: str, settings: MPCSettings, dt: float) -> tuple:
+    """What identifies one built NLP: the solver, the NLP-shaping settings, dt."""
+    return (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
+
+
 def _cache_path(key: tuple) -> Path:
     """On-disk home of a JIT-compiled solver, keyed by everything that shapes it:
     the settings, dt, the CasADi version and the source of the NLP code."""
@@ -216,7 +237,7 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
     (once per machine, ~15-40 s) and the solver is stored under
     $DUALMP_CACHE_DIR (default ~/.cache/dualmp), so later processes load it in
     a fraction of a second; without a C compiler it falls back to the SX VM."""
-    key = (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
+    key = nlp_key(solver, settings, dt)
     if key in _CACHE:
         return _CACHE[key]
     t0 = time.perf_counter()
