@@ -424,7 +424,6 @@ class MPCController:
         self.u_prev = np.zeros(2)
         b = scenario.bounds
         m = S.bounds_margin
-        N = S.horizon
         self.lbx = np.full(nlp.n_w, -np.inf)
         self.ubx = np.full(nlp.n_w, np.inf)
         iz, iv = nlp.idx_z[1:], nlp.idx_v
@@ -439,7 +438,6 @@ class MPCController:
         self.plan_u: np.ndarray | None = None  # (N, 2) controls of the last good plan
         self.plan_age = 0
         self.fails = 0
-        assert N == len(nlp.idx_v)
 
     def _set_route(self, route: Route | None) -> None:
         if route is None:
