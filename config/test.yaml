@@ -7,6 +7,9 @@ splits:
   probe: {count: 2, seed: 700}
 s2:
   bootstrap_shards: 2
+  mpc:
+    solver: fatrop
+    jit: false   # no 30 s gcc compile of the NLP on a fresh CI machine
 s1:
   train:
     epochs: 2

@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from ..dynamics import step_np
-from ..geometry import in_bounds, path_clearance
+from ..geometry import in_bounds, min_signed_distance, path_clearance
 from ..scenario import Scenario
 
 STATUSES = ("reached", "collided", "timeout", "stalled", "infeasible", "error")
@@ -74,6 +74,18 @@ class LoopSettings:
     check_collisions: bool = True
 
 
+def _segment_unsafe(x: np.ndarray, xn: np.ndarray, rects: np.ndarray, r: float, bounds) -> bool:
+    """Exact swept-disc test of one step, pre-screened: a segment whose start is
+    farther than r + its length from every rectangle cannot touch one."""
+    if not in_bounds(xn, bounds)[0]:
+        return True
+    if len(rects) == 0:
+        return False
+    if min_signed_distance(x[None], rects)[0] >= r + float(np.linalg.norm(xn - x)):
+        return False
+    return bool(path_clearance(np.stack([x, xn]), rects).min() < r)
+
+
 def run_closed_loop(
     controller: Controller,
     scenario: Scenario,
@@ -106,12 +118,10 @@ def run_closed_loop(
             xn = step_np(x, u, coef, scenario.dt, scenario.u_max)
             us.append(u)
             xs.append(xn)
-            if st.check_collisions:
-                seg = np.stack([x, xn])
-                if path_clearance(seg, rects).min(initial=np.inf) < r or not in_bounds(xn, scenario.bounds)[0]:
-                    status, err = "collided", f"swept disc hits an obstacle or leaves the workspace at step {t}"
-                    x = xn
-                    break
+            if st.check_collisions and _segment_unsafe(x, xn, rects, r, scenario.bounds):
+                status, err = "collided", f"swept disc hits an obstacle or leaves the workspace at step {t}"
+                x = xn
+                break
             x = xn
             if t + 1 >= st.stall_window:
                 back = xs[-st.stall_window - 1]
