@@ -4,3 +4,5 @@
 #   snakemake -j2 all --configfile config/medium.yaml
 splits:
   eval: {count: 100, seed: 8}
+evaluate:
+  shards: 2
