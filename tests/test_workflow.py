@@ -86,4 +86,14 @@ def test_all_end_to_end_two_families(tmp_path, root):
                 if r.success:
                     assert verify(scs[r.instance_id], np.stack([t.x, t.y], axis=1)).success
     # restarting after completion redoes nothing
-    assert "Nothing to be done" in _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml", "config/ci.yaml").stdout
+    cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
+    assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
+    # a lost shard (a job killed before it wrote) is redone alone, with the same non-timing results
+    before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
+    (tmp_path / "data/eval/BT/DMP-MPC/results_1.parquet").unlink()
+    dry = " ".join(_snake(tmp_path, "-n", "all", *cfgs).stdout.split())
+    assert "evaluate_shard 1" in dry and "train_base" not in dry and "bootstrap_shard" not in dry
+    _snake(tmp_path, "-j2", "all", *cfgs)
+    after = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
+    timing = ["runtime_ms", "s1_ms", "s2_ms"]
+    pd.testing.assert_frame_equal(before.drop(columns=timing), after.drop(columns=timing))
