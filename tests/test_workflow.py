@@ -88,11 +88,15 @@ def test_all_end_to_end_two_families(tmp_path, root):
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
-    # a lost shard (a job killed before it wrote) is redone alone, with the same non-timing results
+    # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
+    # that shard and what follows it, with the same non-timing results
     before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
-    (tmp_path / "data/eval/BT/DMP-MPC/results_1.parquet").unlink()
+    for f in ("data/eval/BT/DMP-MPC/results_1.parquet", "data/results/BT/DMP-MPC.parquet",
+              "data/trajectories/BT/DMP-MPC.parquet", *(str(p.relative_to(tmp_path)) for p in (tmp_path / "reports/tables").iterdir())):
+        (tmp_path / f).unlink()
     dry = " ".join(_snake(tmp_path, "-n", "all", *cfgs).stdout.split())
-    assert "evaluate_shard 1" in dry and "train_base" not in dry and "bootstrap_shard" not in dry
+    assert "evaluate_shard 1" in dry and "gather_eval 1" in dry, dry[-1500:]
+    assert "train_base" not in dry and "bootstrap_shard" not in dry
     _snake(tmp_path, "-j2", "all", *cfgs)
     after = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
     timing = ["runtime_ms", "s1_ms", "s2_ms"]
