@@ -7,6 +7,11 @@ FAMILIES = list(config["families"])
 SPLITS = ["train", "eval", "probe"]
 TEACHERS = {"cbf": "CBF", "mpc": "MPC"}  # teacher wildcard -> S2 planner name
 
+# Lint note: the shell commands use CONFIGFILES directly, not through params:,
+# on purpose. A params: value is a rerun trigger, and the *names* of the config
+# files do not change any result; the config *values* each rule depends on are
+# passed as params: (canon(...)) instead, so exactly the affected jobs rerun.
+#
 # The CLI reads the same config files Snakemake merged (config.yaml first,
 # then any --configfile overlay), so each step also runs by hand.
 # Snakemake lists --configfile overlays before the Snakefile's own file, so
@@ -30,3 +35,16 @@ wildcard_constraints:
 def canon(obj):
     """Canonical JSON of a config section, used as a params rerun trigger."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"))
+
+
+def s1_teacher(planner):
+    """The teacher of the configuration's S1 policy (None for the S2-only planners)."""
+    base = planner.removesuffix("-Gate")
+    if base == "NN":
+        return config["evaluate"]["nn_teacher"]
+    return {"DMP-CBF": "cbf", "DMP-MPC": "mpc", "DMP-Warm": "mpc"}.get(base)
+
+
+def s1_model(w):
+    t = s1_teacher(w.planner)
+    return [] if t is None else [f"data/models/{w.family}/{t}/base.pt"]

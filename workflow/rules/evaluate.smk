@@ -8,19 +8,6 @@ wildcard_constraints:
     planner="|".join(re.escape(p) for p in PLANNERS),
 
 
-def s1_teacher(planner):
-    """The teacher of the configuration's S1 policy (None for the S2-only planners)."""
-    base = planner.removesuffix("-Gate")
-    if base == "NN":
-        return config["evaluate"]["nn_teacher"]
-    return {"DMP-CBF": "cbf", "DMP-MPC": "mpc", "DMP-Warm": "mpc"}.get(base)
-
-
-def s1_model(w):
-    t = s1_teacher(w.planner)
-    return [] if t is None else [f"data/models/{w.family}/{t}/base.pt"]
-
-
 rule evaluate_shard:
     input:
         instances="data/instances/{family}/eval.parquet",
