@@ -87,6 +87,18 @@ def summarise_s2(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _write_report(lines: list[str], df: pd.DataFrame, out: Path, cfg_title: str, cfg_section: dict) -> None:
+    """Append failures by status and the config used; write the Markdown and the per-instance CSV."""
+    import yaml
+
+    fails = df[~df.success].groupby(["variant", "family", "status"]).size()
+    lines = lines + ["", "## Failures by status", "", "| variant | family | status | count |", "| --- | --- | --- | --- |"]
+    lines += [f"| {v} | {f} | {st} | {c} |" for (v, f, st), c in fails.items()]
+    lines += ["", f"## {cfg_title}", "", "```yaml", yaml.safe_dump(cfg_section, sort_keys=True).strip(), "```", ""]
+    out.write_text("\n".join(lines))
+    df.to_csv(out.with_suffix(".csv"), index=False)
+
+
 def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: float) -> None:
     s = summarise_s2(df)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -113,14 +125,7 @@ def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: floa
             f"| {r.variant} | {r.family} | {r.n} | {r.success:.1f} {ok_s} | {r.paper_success:.1f} | "
             f"{r.mean_ms:.0f} {ok_t} | {r.p90_ms:.0f} | {r.target_ms:.0f} | {r.paper_ms:.0f} | "
             f"{r.step_median_ms:.2f} | {r.step_p90_ms:.2f} | {r.build_s:.2f} |")
-    fails = df[~df.success].groupby(["variant", "family", "status"]).size()
-    lines += ["", "## Failures by status", "", "| variant | family | status | count |", "| --- | --- | --- | --- |"]
-    lines += [f"| {v} | {f} | {st} | {c} |" for (v, f, st), c in fails.items()]
-    import yaml
-
-    lines += ["", "## Config used (`s2` section)", "", "```yaml", yaml.safe_dump(cfg.get("s2", {}), sort_keys=True).strip(), "```", ""]
-    out.write_text("\n".join(lines))
-    df.to_csv(out.with_suffix(".csv"), index=False)
+    _write_report(lines, df, out, "Config used (`s2` section)", cfg.get("s2", {}))
 
 
 def run_s2(args, cfg: dict, log=print) -> None:
@@ -189,12 +194,5 @@ def run_s1(args, cfg: dict, log=print) -> None:
             f"| {r.variant} | {r.family} | {r.n} | {100 * r.success:.1f} {'✓' if 100 * r.success >= ps else '✗'} | {ps} | "
             f"{r.mean_ms:.1f} {'✓' if r.mean_ms <= 25 else '✗'} | {r.median_ms:.1f} | {r.p90_ms:.1f} | {pm} | "
             f"{r.train_s:.0f} {'✓' if r.train_s <= 120 else '✗'} | {pt} | {r.demo_trajectories} / {r.demo_rows} |")
-    fails = df[~df.success].groupby(["variant", "family", "status"]).size()
-    lines += ["", "## Failures by status", "", "| model | family | status | count |", "| --- | --- | --- | --- |"]
-    lines += [f"| {v} | {f} | {st} | {c} |" for (v, f, st), c in fails.items()]
-    import yaml
-
-    lines += ["", "## Training config used (`s1`)", "", "```yaml", yaml.safe_dump(cfg.get("s1", {}), sort_keys=True).strip(), "```", ""]
-    out.write_text("\n".join(lines))
-    df.to_csv(out.with_suffix(".csv"), index=False)
+    _write_report(lines, df, out, "Training config used (`s1`)", cfg.get("s1", {}))
     log(f"wrote {out}")

@@ -137,24 +137,20 @@ def cmd_tables(a: argparse.Namespace) -> None:
 
 def cmd_demos(a: argparse.Namespace) -> None:
     """Successful teacher rollouts -> one row per state-control pair."""
+    import numpy as np
     import pandas as pd
 
-    from .learning.demos import DEMO_COLUMNS
+    from .learning.demos import DEMO_COLUMNS, demo_rows
     from .scenario import read_table
 
     res = pd.concat([read_table(p, ("instance_id", "success"), "result") for p in a.results], ignore_index=True)
     trj = pd.concat([read_table(p, ("instance_id", "x", "y", "ux", "uy"), "trajectory") for p in a.trajectories],
                     ignore_index=True)
     ok = set(res.loc[res["success"].astype(bool), "instance_id"])
-    frames = []
-    for r in trj[trj["instance_id"].isin(ok)].sort_values("instance_id").itertuples(index=False):
-        x, y = list(r.x), list(r.y)
-        T = len(r.ux)
-        frames.append(pd.DataFrame({
-            "instance_id": r.instance_id, "family": a.family, "teacher": a.teacher,
-            "step": range(T), "x": x[:-1], "y": y[:-1], "ux": list(r.ux), "uy": list(r.uy),
-            "x_next": x[1:], "y_next": y[1:],
-        }, columns=list(DEMO_COLUMNS)))
+    frames = [
+        demo_rows(r.instance_id, a.family, a.teacher, np.stack([r.x, r.y], axis=1), np.stack([r.ux, r.uy], axis=1).reshape(-1, 2))
+        for r in trj[trj["instance_id"].isin(ok)].sort_values("instance_id").itertuples(index=False)
+    ]
     out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(DEMO_COLUMNS))
     out["step"] = out["step"].astype("int64")
     _write_parquet(out, a.out)

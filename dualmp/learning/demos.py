@@ -24,24 +24,29 @@ from ..scenario import Scenario
 DEMO_COLUMNS = ("instance_id", "family", "teacher", "step", "x", "y", "ux", "uy", "x_next", "y_next")
 
 
-def demos_frame(scenario: Scenario, rollout: Rollout, teacher: str, require_reached: bool = True) -> pd.DataFrame:
-    """Demonstration rows of one rollout (the caller keeps only verified successes;
-    ``require_reached`` guards against passing a failed rollout by mistake)."""
-    if require_reached and rollout.status != "reached":
-        raise ValueError(f"{scenario.instance_id}: rollout status {rollout.status!r} is not a demonstration")
-    xs, us = np.asarray(rollout.states, float), np.asarray(rollout.controls, float)
+def demo_rows(instance_id: str, family: str, teacher: str, states: np.ndarray, controls: np.ndarray) -> pd.DataFrame:
+    """Demonstration rows of one trajectory: states (T+1, 2), controls (T, 2)."""
+    xs, us = np.asarray(states, float).reshape(-1, 2), np.asarray(controls, float).reshape(-1, 2)
     T = len(us)
     if len(xs) != T + 1:
-        raise ValueError(f"{scenario.instance_id}: {len(xs)} states for {T} controls")
+        raise ValueError(f"{instance_id}: {len(xs)} states for {T} controls")
     return pd.DataFrame({
-        "instance_id": [scenario.instance_id] * T,
-        "family": [scenario.family] * T,
+        "instance_id": [instance_id] * T,
+        "family": [family] * T,
         "teacher": [teacher] * T,
         "step": np.arange(T, dtype=np.int64),
         "x": xs[:-1, 0], "y": xs[:-1, 1],
         "ux": us[:, 0], "uy": us[:, 1],
         "x_next": xs[1:, 0], "y_next": xs[1:, 1],
     }, columns=list(DEMO_COLUMNS))
+
+
+def demos_frame(scenario: Scenario, rollout: Rollout, teacher: str, require_reached: bool = True) -> pd.DataFrame:
+    """Demonstration rows of one rollout (the caller keeps only verified successes;
+    ``require_reached`` guards against passing a failed rollout by mistake)."""
+    if require_reached and rollout.status != "reached":
+        raise ValueError(f"{scenario.instance_id}: rollout status {rollout.status!r} is not a demonstration")
+    return demo_rows(scenario.instance_id, scenario.family, teacher, rollout.states, rollout.controls)
 
 
 class PursuitTeacher:
