@@ -143,19 +143,23 @@ def trajectory_row(sc: Scenario, ro: Rollout, planner: str) -> dict:
 
 
 def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str | None = None,
-                log=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
-    """Results and trajectories frames (one row each per instance) and the rollouts."""
+                log=None, row=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
+    """Results and trajectories frames (one row each per instance) and the rollouts.
+
+    `row(sc, rollout, label) -> dict` builds the result row (default `result_row`;
+    the dual configurations pass one that fills the S1/S2 split)."""
     label = label or getattr(planner, "name", "planner")
+    row = row or result_row
     rows, trajs, rollouts = [], [], []
     for sc in scenarios:
         ro = solve_one(planner, sc, budget_s)
-        rows.append(result_row(sc, ro, label))
+        r = row(sc, ro, label)
+        rows.append(r)
         trajs.append(trajectory_row(sc, ro, label))
         rollouts.append(ro)
         if log:
-            r = rows[-1]
-            log(f"{sc.instance_id} {label}: success={r['success']} status={r['status']} "
-                f"{r['runtime_ms']:.0f} ms {r['error']}")
+            log(f"{sc.instance_id} {label}: success={r['success']} solved_by={r['solved_by']} "
+                f"escalated={r['escalated']} status={r['status']} {r['runtime_ms']:.0f} ms {r['error']}")
     return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
             pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
 

@@ -382,22 +382,13 @@ def solve_configuration_batch(planner: Any, scenarios: list[Scenario], budget_s:
     A dual instance whose rollout carries no outcome (the batch layer's hard
     timeout fired outside both systems) gets s1_ms = s2_ms = NaN rather than a
     made-up split."""
-    from ..solve import RESULT_COLUMNS, TRAJECTORY_COLUMNS, result_row, solve_one, trajectory_row
+    from ..solve import result_row, solve_batch
 
-    label = label or getattr(planner, "name", "planner")
     is_dual = isinstance(planner, DualPlanner)
-    rows, trajs, rollouts = [], [], []
-    for sc in scenarios:
-        ro = solve_one(planner, sc, budget_s)
+
+    def row(sc: Scenario, ro: Rollout, name: str) -> dict:
         if is_dual and DualOutcome.from_rollout(ro) is None:
-            row = result_row(sc, ro, label, {"s1_ms": math.nan, "s2_ms": math.nan, "confidence": math.nan})
-        else:
-            row = dual_result_row(sc, ro, None, label)
-        rows.append(row)
-        trajs.append(trajectory_row(sc, ro, label))
-        rollouts.append(ro)
-        if log:
-            log(f"{sc.instance_id} {label}: success={row['success']} solved_by={row['solved_by']} "
-                f"escalated={row['escalated']} {row['runtime_ms']:.0f} ms {row['error']}")
-    return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
-            pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
+            return result_row(sc, ro, name, {"s1_ms": math.nan, "s2_ms": math.nan, "confidence": math.nan})
+        return dual_result_row(sc, ro, None, name)
+
+    return solve_batch(planner, scenarios, budget_s, label, log, row=row)
