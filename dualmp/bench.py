@@ -152,8 +152,6 @@ def _training_seconds(log_csv: Path) -> float:
 
 def run_s1(args, cfg: dict, log=print) -> None:
     """NN alone (each teacher's base model) on the first N eval instances per family."""
-    from .solve import make_planner
-
     t0 = time.perf_counter()
     fams = args.families or list(cfg["families"])
     rows = []

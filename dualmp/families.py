@@ -16,14 +16,11 @@ import numpy as np
 
 from .dynamics import Drift
 from .geometry import min_signed_distance
+from .metrics import difficulty
 from .routing import reference_route
 from .scenario import Scenario
 
 FAMILIES = ("LS", "DC", "SW", "MB", "LSM", "BT")
-FAMILY_NAMES = {
-    "LS": "large sparse", "DC": "dense clutter", "SW": "serial walls",
-    "MB": "maze branching", "LSM": "long slalom", "BT": "bugtrap",
-}
 # Stable per-family stream codes (the "per-family offset" of the seeds).
 FAMILY_CODE = {f: 1000 + i for i, f in enumerate(FAMILIES)}
 
@@ -186,8 +183,6 @@ def draw_drift(rng: np.random.Generator, regimes: list[str], p: dict) -> Drift:
 
 def generate_instance(family: str, split: str, seed: int, index: int, cfg: dict) -> Scenario:
     """The valid instance `index` of (family, split); `cfg` is the whole (validated) config."""
-    from .metrics import difficulty  # metrics imports routing; keep import light at module load
-
     if family not in GENERATORS:
         raise ValueError(f"unknown family {family!r}; expected one of {FAMILIES}")
     p = cfg["family_params"][family]

@@ -30,7 +30,6 @@ RESULT_COLUMNS = (
     "difficulty", "status", "error",
 )
 TRAJECTORY_COLUMNS = ("instance_id", "planner", "source", "x", "y", "ux", "uy")
-S2_PLANNERS = ("CBF", "MPC")
 HARD_GRACE_S = 5.0  # the SIGALRM backstop fires this long after the cooperative budget
 
 
