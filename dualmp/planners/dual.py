@@ -37,9 +37,12 @@ import pandas as pd
 
 from ..metrics import correctness, verify
 from ..scenario import Scenario
+from ..routing import guidance_route
 from .base import Rollout
+from .handover import RouteMonitor, RouteProgress, handover_index, residual_scenario, verified_prefix
 
 MODES = ("mc", "gate")
+HANDOVERS = ("restart", "interleave")
 CONFIGURATIONS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")
 GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
 
@@ -116,6 +119,10 @@ class DualOutcome:
     s2_correctness: float = math.nan
     s2_ms: float = 0.0
     warm_started: bool = False
+    handover: str = "restart"
+    repairs: int = 0  # S2 repair windows (interleave)
+    s1_steps: int = 0  # steps of the returned trajectory driven by S1 / S2
+    s2_steps: int = 0
     returned: str = "S1"  # the system whose rollout is returned
     solved_by: str = "none"  # S1 / S2 when the returned rollout is a strict success
     correctness: float = math.nan  # of the returned rollout
@@ -148,6 +155,15 @@ class DualSettings:
     time_quantile: float = 0.5  # quantile of neighbouring S2 times taken as "expected"
     time_neighbours: int = 25  # k of the nearest-neighbour estimate
     budget_factor: float = 1.0  # sufficient when remaining >= budget_factor * expected
+    # (ours) what S2 does with a rejected S1 rollout in "mc" mode (docs/dual.md):
+    # "restart" = the paper: S2 solves the query again from the start;
+    # "interleave" = S2 takes over where S1 went wrong, for repair_steps steps, then S1 resumes
+    handover: str = "restart"
+    repair_steps: int = 40  # S2 steps per repair (0: S2 drives on to the goal)
+    backoff_steps: int = 10  # S2 takes over this many steps before S1's best point
+    progress_window: int = 40  # S1 stops when its progress along the route ...
+    progress_gain: float = 0.3  # ... grew less than this (m) over the window
+    max_repairs: int = 8  # hand-backs to S1 per instance; then S2 drives on to the goal
 
 
 # ---------------------------------------------------------------- planner
@@ -172,9 +188,21 @@ class DualPlanner:
 
     def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
                  name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
-                 budget_factor: float = 1.0) -> None:
+                 budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
+                 backoff_steps: int = 10, progress_window: int = 40, progress_gain: float = 0.3,
+                 max_repairs: int = 8) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if handover not in HANDOVERS:
+            raise ValueError(f"handover must be one of {HANDOVERS}, got {handover!r}")
+        if repair_steps < 0 or backoff_steps < 0 or max_repairs < 0:
+            raise ValueError("repair_steps, backoff_steps and max_repairs must be >= 0")
+        self.handover = handover if mode == "mc" else "restart"  # the gate is the authors' runner
+        self.repair_steps, self.backoff_steps = int(repair_steps), int(backoff_steps)
+        self.progress_window, self.progress_gain = int(progress_window), float(progress_gain)
+        self.max_repairs = int(max_repairs)
+        if self.handover == "interleave":
+            RouteMonitor(RouteProgress(np.zeros((2, 2))), self.progress_window, self.progress_gain)  # validates
         if not 0.0 < threshold <= 1.0:
             raise ValueError(f"threshold must be in (0, 1], got {threshold}")
         if budget_factor <= 0:
@@ -237,20 +265,67 @@ class DualPlanner:
             except Exception:  # S2's own plan() reports a failed build as an error rollout
                 pass
 
+    def _route(self, sc: Scenario):
+        """S2's guidance route for this query (cached on the scenario, so S2's own
+        reset reuses it) and the clearance it is keyed by; None without one."""
+        key = float(getattr(getattr(self.s2, "settings", None), "route_clearance", 0.45))
+        try:
+            route = guidance_route(sc, key)
+        except Exception:
+            route = None
+        return route, key
+
+    def _call_s1(self, sc: Scenario, budget_s: float, monitor=None, history=None, u_prev=None) -> Rollout:
+        """S1's rollout; the monitored form when S1 offers it (NeuralPlanner.rollout)."""
+        roll = getattr(self.s1, "rollout", None)
+        if monitor is None or not callable(roll):
+            return self._call(self.s1, sc, budget_s, None)
+        t0 = time.perf_counter()
+        try:
+            ro = roll(sc, budget_s, history=history, u_prev=u_prev, monitor=monitor)
+            if not isinstance(ro, Rollout):
+                raise TypeError(f"planner returned {type(ro).__name__}, not a Rollout")
+            return ro
+        except Exception as exc:
+            return Rollout(sc.start[None], np.zeros((0, 2)), "error", getattr(self.s1, "name", "S1"),
+                           time.perf_counter() - t0, {}, f"{exc.__class__.__name__}: {exc}", confidence=0.0)
+
     def plan_with_outcome(self, sc: Scenario, budget_s: float = 60.0) -> tuple[Rollout, DualOutcome]:
         """The MC (or gate) run on one instance: the returned rollout and what happened."""
         self._prepare_s2(sc)
         D = float(sc.difficulty)
         t0 = time.perf_counter()
-        ro1 = self._call(self.s1, sc, budget_s, None)
+        route = monitor = None
+        if self.handover == "interleave":
+            route, key = self._route(sc)
+            if route is not None:
+                monitor = RouteMonitor(RouteProgress(route.points), self.progress_window, self.progress_gain)
+        ro1 = self._call_s1(sc, budget_s, monitor)
         ok1, c1 = _score(sc, ro1)
         conf1 = float(ro1.confidence) if math.isfinite(float(ro1.confidence)) else 0.0
         out = DualOutcome(planner=self.name, mode=self.mode, difficulty=D, threshold=self.threshold,
                           s1_status=ro1.status, s1_correctness=c1, s1_confidence=conf1,
-                          s1_accepted=c1 >= self.threshold, s1_ms=0.0)
+                          s1_accepted=c1 >= self.threshold, s1_ms=0.0,
+                          handover=self.handover if route is not None else "restart")
         if out.s1_accepted:
             out.s1_ms = 1e3 * (time.perf_counter() - t0)
+            out.s1_steps = ro1.steps
             return self._finish(ro1, None, "S1", ok1, c1, out)
+
+        best, best_c, best_sys, best_ok = ro1, c1, "S1", ok1
+        if route is not None:
+            comp, s1_extra, s2_time = self._interleave(sc, ro1, route, key, budget_s, t0, out)
+            okc, cc = _score(sc, comp)
+            out.escalated = True
+            out.s2_status, out.s2_correctness = comp.status, cc
+            out.s2_ms = 1e3 * s2_time
+            out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+            if cc >= self.threshold:
+                out.note = f"S1 rejected ({ro1.status}); interleaved S1/S2 with {out.repairs} S2 repair(s)"
+                return self._finish(comp, ro1, "S2", okc, cc, out)
+            if cc > best_c and comp.steps > 0:
+                best, best_c, best_sys, best_ok = comp, cc, "S2", okc
+            out.note = f"S1 rejected ({ro1.status}); interleave failed ({comp.status}: {comp.error})"
 
         model = self.time_model(sc.family)
         est = model.estimate(D)
@@ -266,34 +341,120 @@ class DualPlanner:
                           f"{self.budget_factor:g} x {est:.3g} s at difficulty {D:.3g} "
                           f"(from {model.n} S2 successes in {sc.family})")
             if reason:
-                out.s1_ms = 1e3 * (time.perf_counter() - t0)
+                out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
                 out.s2_skipped, out.skip_reason = True, reason
-                out.note = f"S1 rejected (correctness {c1:.3g}); S2 skipped: {reason}; returned the S1 proposal"
-                return self._finish(ro1, None, "S1", ok1, c1, out)
+                out.note = "; ".join(v for v in (out.note, f"S1 rejected (correctness {c1:.3g}); S2 "
+                                                 f"{'restart ' if out.escalated else ''}skipped: {reason}; "
+                                                 f"returned the {'best ' if out.escalated else ''}proposal") if v)
+                return self._finish(best, None if best is ro1 else ro1, best_sys, best_ok, best_c, out)
 
         t1 = time.perf_counter()
-        out.s1_ms = 1e3 * (t1 - t0)
+        out.s1_ms = 1e3 * (t1 - t0) - out.s2_ms
         warm = np.array(ro1.states, dtype=float) if self.warm and len(ro1.states) > 1 else None
         out.escalated, out.warm_started = True, warm is not None
         ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
         ok2, c2 = _score(sc, ro2)
         t2 = time.perf_counter()
-        out.s2_ms = 1e3 * (t2 - t1)
+        out.s2_ms += 1e3 * (t2 - t1)
         out.s2_status, out.s2_correctness = ro2.status, c2
+        comp_steps = (out.s1_steps, out.s2_steps)
+        out.s1_steps, out.s2_steps = 0, ro2.steps
         if ok2:
             model.observe(D, t2 - t1)
 
+        pre = f"{out.note}; " if out.note else ""
         if self.mode == "gate" or c2 >= self.threshold:
             if not c2 >= self.threshold:
                 out.note = f"S1 rejected (correctness {c1:.3g}); S2 failed ({ro2.status}); gate returns S2"
+            elif pre:
+                out.note = f"{pre}S2 from the start succeeded"
             return self._finish(ro2, ro1, "S2", ok2, c2, out)
-        if c2 > c1 and ro2.status != "error" and ro2.steps > 0:
-            out.note = (f"S1 rejected and S2 failed ({ro2.status}); returned the S2 rollout "
-                        f"(correctness {c2:.3g} > S1 {c1:.3g})")
+        if c2 > best_c and ro2.status != "error" and ro2.steps > 0:
+            out.note = (f"{pre}S1 rejected and S2 failed ({ro2.status}); returned the S2 rollout "
+                        f"(correctness {c2:.3g} > {best_c:.3g})")
             return self._finish(ro2, ro1, "S2", ok2, c2, out)
-        out.note = (f"S1 rejected and S2 failed ({ro2.status}); returned the S1 proposal "
-                    f"(correctness {c1:.3g} >= S2 {c2:.3g})")
-        return self._finish(ro1, ro2, "S1", ok1, c1, out)
+        out.note = (f"{pre}S1 rejected and S2 failed ({ro2.status}); returned the "
+                    f"{'S1 proposal' if best is ro1 else 'interleaved rollout'} "
+                    f"(correctness {best_c:.3g} >= S2 {c2:.3g})")
+        out.s1_steps, out.s2_steps = (ro1.steps, 0) if best is ro1 else comp_steps
+        return self._finish(best, ro2, best_sys, best_ok, best_c, out)
+
+    def _interleave(self, sc: Scenario, ro1: Rollout, route, key: float, budget_s: float, t0: float,
+                    out: DualOutcome) -> tuple[Rollout, float, float]:
+        """S2 takes over from the rejected S1 rollout's verified prefix (backed off
+        ``backoff_steps`` before its best point along the route), drives
+        ``repair_steps`` steps, and hands back to S1 (resumed with its real
+        context window and last control, under the progress monitor); repeated
+        until the goal, a failure, the budget or ``max_repairs``.  Returns the
+        composite rollout (over the whole query), the S1 time and the S2 time."""
+        L = int(getattr(self.s1, "L", 20))
+        states, controls = ro1.states, ro1.controls
+        xs: list[np.ndarray] = []
+        us: list[np.ndarray] = []
+        drivers: list[str] = []
+        s_at, left = 0.0, int(sc.horizon)
+        s1_t = s2_t = 0.0
+        status, err = "timeout", ""
+        cut_states, cut_controls = states, controls
+        to_goal = False
+        while True:
+            kv = verified_prefix(sc, cut_states)
+            prog = RouteProgress(route.points, s_at).along(cut_states[: kv + 1])
+            k = handover_index(prog, kv, self.backoff_steps)
+            gained = float(prog[k] - s_at) if len(prog) else 0.0
+            xs.append(cut_states[: k + 1] if not xs else cut_states[1: k + 1])
+            us.append(cut_controls[:k])
+            drivers.append("S1")
+            s_at = float(prog[k]) if len(prog) else s_at
+            left -= k
+            out.s1_steps += k
+            if gained < self.progress_gain or out.repairs >= self.max_repairs:
+                to_goal = True  # S1 is not getting anywhere from here: S2 drives on to the goal
+            remaining = budget_s - (time.perf_counter() - t0)
+            if left <= 0:
+                status, err = "timeout", f"horizon of {sc.horizon} steps exhausted"
+                break
+            if remaining <= 0:
+                status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded"
+                break
+            x = np.concatenate(xs)[-1]
+            steps = left if (to_goal or self.repair_steps == 0) else min(self.repair_steps, left)
+            sub = residual_scenario(sc, x, steps, RouteProgress(route.points, s_at), s_at, route, key)
+            a = time.perf_counter()
+            ro2 = self._call(self.s2, sub, remaining, None)
+            s2_t += time.perf_counter() - a
+            out.repairs += 1
+            xs.append(ro2.states[1:])
+            us.append(ro2.controls)
+            out.s2_steps += ro2.steps
+            left -= ro2.steps
+            if ro2.status == "reached":
+                status, err = "reached", ""
+                break
+            if ro2.status != "timeout" or ro2.steps < steps or to_goal:
+                status, err = ro2.status, f"S2 repair {out.repairs}: {ro2.error}"
+                break
+            s_at = float(RouteProgress(route.points, s_at).along(ro2.states)[-1])
+            # S1 resumes where S2 stopped
+            path = np.concatenate(xs)
+            remaining = budget_s - (time.perf_counter() - t0)
+            mon = RouteMonitor(RouteProgress(route.points, s_at), self.progress_window, self.progress_gain)
+            sub = residual_scenario(sc, path[-1], left)
+            a = time.perf_counter()
+            r1 = self._call_s1(sub, remaining, mon, history=path[-L:], u_prev=np.concatenate(us)[-1])
+            s1_t += time.perf_counter() - a
+            if r1.status == "reached" and verified_prefix(sc, r1.states) == len(r1.states) - 1:
+                xs.append(r1.states[1:])
+                us.append(r1.controls)
+                out.s1_steps += r1.steps
+                status, err = "reached", ""
+                break
+            cut_states, cut_controls = r1.states, r1.controls
+        S = np.concatenate(xs)
+        U = np.concatenate(us) if us else np.zeros((0, 2))
+        name = f"{self.name}:interleave"
+        return (Rollout(S, U, status, name, s1_t + s2_t, {"repairs": out.repairs}, err, source="S2"),
+                s1_t, s2_t)
 
     def _finish(self, chosen: Rollout, other: Rollout | None, system: str, ok: bool, corr: float,
                 out: DualOutcome) -> tuple[Rollout, DualOutcome]:
@@ -342,9 +503,7 @@ def make_configuration(name: str, cfg: dict | None = None, model_paths: dict[str
     ds = _settings(DualSettings, cfg.get("dual"), "dual")
     s1 = make_planner("NN", cfg, model(teacher))
     s2 = make_planner(s2name, cfg)
-    return DualPlanner(s1, s2, mode=mode, threshold=ds.threshold, warm=warm, name=name,
-                       time_quantile=ds.time_quantile, time_neighbours=ds.time_neighbours,
-                       budget_factor=ds.budget_factor)
+    return DualPlanner(s1, s2, mode=mode, warm=warm, name=name, **asdict(ds))
 
 
 # ---------------------------------------------------------------- result rows

@@ -248,15 +248,28 @@ class NeuralPlanner:
     # ------------------------------------------------------------ rollout
     def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
         """Roll the policy out from the scenario's start (``warm_start`` is ignored)."""
+        return self.rollout(scenario, budget_s)
+
+    def rollout(self, scenario: Scenario, budget_s: float = 60.0, history: np.ndarray | None = None,
+                u_prev: np.ndarray | None = None, monitor=None) -> Rollout:
+        """``plan`` with the hooks the MC uses to resume S1 mid-course.
+
+        ``history``: the positions before the start (oldest first, the start
+        last; the context window is filled from it instead of "at rest");
+        ``u_prev``: the control applied before the start; ``monitor``: a
+        callable ``monitor(T, x) -> str`` checked at every network query,
+        whose non-empty answer stops the rollout as "stalled" with that reason
+        (the MC's online progress check, ``handover.RouteMonitor``)."""
         t0 = time.perf_counter()
         try:
-            return self._plan(scenario, budget_s, t0)
+            return self._plan(scenario, budget_s, t0, history, u_prev, monitor)
         except Exception as exc:  # one broken instance must not stop a batch
             return Rollout(np.array([scenario.start]), np.zeros((0, 2)), "error", self.name,
                            time.perf_counter() - t0, {}, f"{exc.__class__.__name__}: {exc}", source="S1",
                            confidence=0.0)
 
-    def _plan(self, sc: Scenario, budget_s: float, t0: float) -> Rollout:
+    def _plan(self, sc: Scenario, budget_s: float, t0: float, history: np.ndarray | None = None,
+              u_start: np.ndarray | None = None, monitor=None) -> Rollout:
         prep = self._prepare(sc)
         filt: SafetyFilter = prep["filter"]
         c0, c1, c2, c3, c4, c5 = (float(v) for v in sc.coef)
@@ -278,8 +291,11 @@ class NeuralPlanner:
         us = np.empty((H, 2))
         xs[0] = sc.start
         hist = np.repeat(sc.start[None], L, axis=0)
+        if history is not None and len(history):
+            h = np.asarray(history, dtype=float).reshape(-1, 2)[-L:]
+            hist[L - len(h):] = h
         x0, x1 = float(sc.start[0]), float(sc.start[1])
-        u_prev = np.zeros(2)
+        u_prev = np.zeros(2) if u_start is None else np.asarray(u_start, dtype=float).reshape(2).copy()
         ux = uy = 0.0
         dx = filt.point_dist(sc.start[None]) if has_rects else None
         status, err = "timeout", f"horizon of {H} steps exhausted"
@@ -297,6 +313,11 @@ class NeuralPlanner:
                 if time.perf_counter() - t0 > budget_s:
                     status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded at step {t}"
                     break
+                if monitor is not None and t > 0:
+                    why = monitor(t, (x0, x1))
+                    if why:
+                        status, err = "stalled", why
+                        break
                 up = self.propose(prep, hist, u_prev)
                 ux, uy = min(um, max(-um, up[0])), min(um, max(-um, up[1]))
                 evals += 1

@@ -20,7 +20,7 @@ rule evaluate_shard:
         nshards=EVAL_SHARDS,
         # rerun triggers: the settings this configuration uses
         s2_cfg=canon(config["s2"]),
-        dual_cfg=canon(config["dual"]),
+        dual_cfg=lambda w: canon(config["dual"]) if w.planner.startswith("DMP-") else "",
     log:
         "logs/eval/{family}/{planner}/shard_{shard}.log",
     benchmark:

@@ -206,3 +206,9 @@ properties:
       time_quantile: {type: number, minimum: 0, maximum: 1}
       time_neighbours: {type: integer, minimum: 1}
       budget_factor: {type: number, exclusiveMinimum: 0}
+      handover: {enum: [restart, interleave]}
+      repair_steps: {type: integer, minimum: 0}
+      backoff_steps: {type: integer, minimum: 0}
+      progress_window: {type: integer, minimum: 1}
+      progress_gain: {type: number, minimum: 0}
+      max_repairs: {type: integer, minimum: 0}

@@ -1,0 +1,176 @@
+"""Hand-over between S1 and S2 in the middle of a rollout (the MC's "interleave").
+
+The paper's MC rejects a failed S1 rollout as a whole and has S2 solve the
+query again from the start.  For a single-integrator robot the state is only a
+position, so the verified part of a rejected rollout is a valid beginning of a
+plan: S2 can take over where S1 went wrong, drive ``repair_steps`` steps, and
+give control back to S1 (docs/dual.md).  This module holds the pieces that do
+not depend on which systems are paired:
+
+* ``RouteMonitor``: S1's online progress check, arc length along the guidance
+  route (not distance to the goal, which detours such as wall gaps do not
+  reduce), so a stuck S1 stops within ``window`` steps instead of running to
+  its stall detector or horizon;
+* ``verified_prefix`` / ``handover_index``: where to cut a rejected S1 rollout;
+* ``residual_scenario``: the same query from a new start, with the guidance
+  route seeded from the original one (routing on LSM costs ~50 ms per query).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+import numpy as np
+
+from ..geometry import in_bounds, path_clearance, segment_rect_distance
+from ..routing import Route, arc_lengths, point_at
+from ..scenario import Scenario
+
+REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
+
+
+def _window_project(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: float,
+                    back: float, ahead: float) -> tuple[float, float]:
+    """(arc length, distance) of the closest route point with arc length in
+    [s_prev − back, s_prev + ahead]."""
+    lo, hi = s_prev - back, s_prev + ahead
+    i0 = max(int(np.searchsorted(cum, lo, side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(cum, hi, side="left")) + 1, len(points) - 1)
+    i1 = max(i1, i0 + 1)
+    a, b, c0 = points[i0:i1], points[i0 + 1:i1 + 1], cum[i0:i1]
+    ab = b - a
+    seg = np.maximum(np.sqrt((ab * ab).sum(axis=1)), 1e-12)
+    s = np.clip(c0 + ((x - a) * ab).sum(axis=1) / seg, np.maximum(c0, lo), np.minimum(c0 + seg, hi))
+    proj = a + ((s - c0) / seg)[:, None] * ab
+    d = np.hypot(proj[:, 0] - x[0], proj[:, 1] - x[1])
+    i = int(np.argmin(d))
+    return float(s[i]), float(d[i])
+
+
+class RouteProgress:
+    """Arc length along a route of a moving point, tracked so that a route
+    folding back on itself is not skipped ahead: a window of 1 m back / 3 m
+    ahead, widened to the whole forward route when the point is more than
+    ``REPROJECT_DISTANCE`` from the window (S1 took another way round)."""
+
+    def __init__(self, points: np.ndarray, s0: float = 0.0) -> None:
+        self.points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(self.points) < 2:
+            self.points = np.vstack([self.points, self.points[-1:]])
+        self.cum = arc_lengths(self.points)
+        self.s = float(s0)
+
+    @property
+    def length(self) -> float:
+        return float(self.cum[-1])
+
+    def update(self, x) -> float:
+        x = np.asarray(x, dtype=float)
+        s, d = _window_project(self.points, self.cum, x, self.s, 1.0, 3.0)
+        if d > REPROJECT_DISTANCE:
+            s2, d2 = _window_project(self.points, self.cum, x, self.s, 1.0, math.inf)
+            if d2 < d:
+                s = s2
+        self.s = s
+        return s
+
+    def along(self, states: np.ndarray) -> np.ndarray:
+        """The tracked arc length at every state (advances the tracker)."""
+        return np.array([self.update(x) for x in np.asarray(states, dtype=float).reshape(-1, 2)])
+
+    def point(self, s: float) -> np.ndarray:
+        return point_at(self.points, float(s), self.cum)
+
+
+class RouteMonitor:
+    """``monitor(T, x)`` for ``NeuralPlanner.rollout``: a reason to stop when, over
+    the last ``window`` steps (checked at every network query), neither the best
+    arc length along the route grew nor the best distance to the goal shrank by
+    ``gain`` metres.  Either counts as progress: the route measure sees a
+    detour to a wall gap, the goal distance sees S1 going round an obstacle on
+    the other side from the route."""
+
+    def __init__(self, progress: RouteProgress, window: int = 40, gain: float = 0.3,
+                 goal: np.ndarray | None = None) -> None:
+        if window < 1 or gain < 0:
+            raise ValueError(f"progress window must be >= 1 step and gain >= 0 m, got {window}, {gain}")
+        self.progress, self.window, self.gain = progress, int(window), float(gain)
+        self.goal = np.asarray(progress.points[-1] if goal is None else goal, dtype=float)
+        self.best = progress.s
+        self.best_d = math.inf
+        self._t: list[int] = [0]
+        self._best: list[float] = [self.best]
+        self._best_d: list[float] = [self.best_d]
+
+    def __call__(self, T: int, x) -> str:
+        self.best = max(self.best, self.progress.update(x))
+        self.best_d = min(self.best_d, math.hypot(x[0] - self.goal[0], x[1] - self.goal[1]))
+        self._t.append(int(T))
+        self._best.append(self.best)
+        self._best_d.append(self.best_d)
+        if T < self.window:
+            return ""
+        # the bests at the last check at least `window` steps ago
+        j = int(np.searchsorted(self._t, T - self.window, side="right")) - 1
+        if self.best - self._best[j] < self.gain and self._best_d[j] - self.best_d < self.gain:
+            return (f"MC: less than {self.gain:g} m of progress (along the guidance route or toward "
+                    f"the goal) in {self.window} steps (at step {T})")
+        return ""
+
+
+def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
+    """Index of the last state up to which every segment keeps the disc clear
+    and inside the workspace (the strict verifier's test, segment by segment)."""
+    s = np.asarray(states, dtype=float).reshape(-1, 2)
+    if len(s) < 2:
+        return 0
+    finite = np.isfinite(s).all(axis=1)
+    if not finite.all():
+        s = s[: int(np.argmin(finite))]
+        if len(s) < 2:
+            return 0
+    clear = path_clearance(s, sc.obstacles) if len(sc.obstacles) else np.full(len(s) - 1, np.inf)
+    bad = np.flatnonzero((clear < sc.body_radius) | ~in_bounds(s, sc.bounds)[1:])
+    return int(bad[0]) if len(bad) else len(s) - 1
+
+
+def handover_index(progress_along: np.ndarray, last_ok: int, backoff: int, tol: float = 0.05) -> int:
+    """Where S2 takes over: the first state (within the verified prefix) that
+    reached the best arc length, ``backoff`` steps earlier — so S2 starts
+    before the manoeuvre that went wrong, not in it."""
+    p = np.asarray(progress_along, dtype=float)[: last_ok + 1]
+    if len(p) == 0:
+        return 0
+    k = int(np.flatnonzero(p >= p.max() - tol)[0])
+    return max(0, k - int(backoff))
+
+
+def residual_scenario(sc: Scenario, start: np.ndarray, horizon: int, progress: RouteProgress | None = None,
+                      s_at: float | None = None, route: Route | None = None,
+                      key_clearance: float | None = None) -> Scenario:
+    """The query from ``start`` with ``horizon`` steps left.  With the original
+    guidance ``route`` (asked for at ``key_clearance``; ``progress`` tracks it,
+    ``s_at`` = the start's arc length), the rest of that route is seeded as the
+    new query's guidance route when the joining segment keeps the route's own
+    clearance, so S2 does not search again."""
+    sub = replace(sc, start=np.asarray(start, dtype=float).copy(), horizon=int(horizon), _cache={},
+                  difficulty=math.nan, ref_length=math.nan)
+    if progress is None or s_at is None or route is None or key_clearance is None:
+        return sub
+    clearance = float(route.clearance)
+    x = sub.start
+    cum = progress.cum
+    rest = progress.points[cum > s_at + 1e-9]
+    join = progress.point(s_at)
+    pts = np.vstack([x[None], join[None], rest]) if np.linalg.norm(join - x) > 1e-9 else np.vstack([x[None], rest])
+    if len(pts) < 2:
+        return sub
+    if len(sc.obstacles):
+        seg = segment_rect_distance(pts[:-1], pts[1:], sc.obstacles).min(axis=1)
+        if seg.min() < clearance - 1e-9:  # the join is not clear at the route's clearance
+            return sub
+    if not in_bounds(pts, sc.bounds).all():
+        return sub
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    sub._cache[f"guidance_route_{key_clearance:.4f}"] = Route(pts, length, clearance)
+    return sub

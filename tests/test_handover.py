@@ -1,0 +1,174 @@
+"""Mid-rollout hand-over between S1 and S2 (planners/handover.py and the MC's
+"interleave"): route progress, where to cut, the seeded residual route, and the
+control flow with a real CBF S2 and a scripted S1 that really gets stuck."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualmp.metrics import difficulty, verify
+from dualmp.planners.base import Rollout
+from dualmp.planners.cbf import CBFPlanner
+from dualmp.planners.dual import DualPlanner
+from dualmp.planners.handover import (RouteMonitor, RouteProgress, handover_index, residual_scenario,
+                                      verified_prefix)
+from dualmp.routing import guidance_route
+
+from conftest import box_scenario
+
+
+def scenario():
+    sc = box_scenario()
+    sc.family, sc.instance_id = "T", "T-eval-0000"
+    sc.difficulty = difficulty(sc)
+    return sc
+
+
+class Greedy:
+    """A scripted S1: heads straight for the goal at 2 m/s and, like a safety
+    filter with nothing admissible ahead, stands still in front of an
+    obstacle (forever: only the horizon or the monitor stops it)."""
+
+    name, L = "NN", 20
+
+    def __init__(self) -> None:
+        self.calls: list[dict] = []
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        return self.rollout(sc, budget_s)
+
+    def rollout(self, sc, budget_s=60.0, history=None, u_prev=None, monitor=None):
+        self.calls.append({"start": sc.start.copy(), "history": history, "monitor": monitor is not None})
+        x = sc.start.copy()
+        xs, status = [x.copy()], "timeout"
+        for t in range(sc.horizon):
+            if np.linalg.norm(x - sc.goal) <= sc.goal_tol:
+                status = "reached"
+                break
+            if monitor is not None and t > 0 and t % 4 == 0 and monitor(t, x):
+                status = "stalled"
+                break
+            d = sc.goal - x
+            xn = x + min(2.0 * sc.dt, np.linalg.norm(d)) * d / np.linalg.norm(d)
+            if verified_prefix(sc, np.stack([x, xn])) == 1:
+                x = xn
+            xs.append(x.copy())
+        S = np.array(xs)
+        return Rollout(S, np.diff(S, axis=0) / sc.dt, status, "NN", 0.0, {}, "", "S1", 0.5)
+
+
+class Recording:
+    """Wraps a real S2 and records the query of every call."""
+
+    def __init__(self, inner, fail_unless_original=None) -> None:
+        self.inner, self.name, self.calls = inner, inner.name, []
+        self.fail_unless_original = fail_unless_original
+
+    def prepare(self, dt):
+        return self.inner.prepare(dt) if hasattr(self.inner, "prepare") else None
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        self.calls.append({"start": sc.start.copy(), "horizon": sc.horizon,
+                           "seeded": any(k.startswith("guidance_route_") for k in sc._cache)})
+        if self.fail_unless_original is not None and not np.allclose(sc.start, self.fail_unless_original):
+            return Rollout(sc.start[None], np.zeros((0, 2)), "infeasible", self.name, 0.0, {}, "scripted failure")
+        return self.inner.plan(sc, budget_s, warm_start)
+
+
+# ---------------------------------------------------------------- pieces
+def test_route_progress_tracks_arc_length_and_does_not_skip_a_fold():
+    # a hairpin: out along y = 0, back along y = 1
+    route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 1.0], [0.0, 1.0]])
+    p = RouteProgress(route)
+    assert p.length == pytest.approx(21.0)
+    s = p.along(np.array([[0.0, 0.2], [2.0, 0.3], [4.0, 0.4]]))
+    np.testing.assert_allclose(s, [0.0, 2.0, 4.0], atol=1e-9)  # not 21 - x on the return leg, 0.6 m away
+    s = p.along(np.array([[9.0, 0.5], [10.0, 0.5], [8.0, 1.0]]))
+    assert s[-1] == pytest.approx(13.0)
+
+
+def test_monitor_stops_only_without_progress():
+    p = RouteProgress(np.array([[0.0, 0.0], [100.0, 0.0]]))
+    mon = RouteMonitor(p, window=8, gain=0.3)
+    for T in range(4, 41, 4):  # steady 0.1 m per step
+        assert mon(T, (0.1 * T, 0.0)) == ""
+    assert mon(44, (4.0, 0.0)) == ""  # standing still since 40: the last 8 steps still gained 0.4 m
+    assert "progress" in mon(48, (4.0, 0.0))  # 40 → 48: nothing
+    with pytest.raises(ValueError):
+        RouteMonitor(p, window=0)
+
+
+def test_verified_prefix_and_handover_index():
+    sc = scenario()  # box (1.8..3.2)² on the diagonal
+    through = np.linspace([5, 5], [0, 0], 51)
+    k = verified_prefix(sc, through)
+    assert verify(sc, through[: k + 1]).collision_free and not verify(sc, through[: k + 2]).collision_free
+    assert verified_prefix(sc, np.linspace([5, 5], [5, -5], 11)) == 10
+    prog = np.array([0.0, 1.0, 2.0, 3.0, 3.0, 2.5])
+    assert handover_index(prog, 5, 0) == 3  # first state at the best progress
+    assert handover_index(prog, 5, 2) == 1  # backed off
+    assert handover_index(prog, 2, 0) == 2  # never past the verified prefix
+    assert handover_index(prog, 5, 10) == 0
+
+
+def test_residual_scenario_seeds_the_rest_of_the_route():
+    sc = scenario()
+    route = guidance_route(sc, 0.45)
+    p = RouteProgress(route.points)
+    s_mid = 0.5 * p.length
+    x = p.point(s_mid) + np.array([0.05, -0.05])
+    sub = residual_scenario(sc, x, 300, p, s_mid, route, 0.45)
+    np.testing.assert_array_equal(sub.start, x)
+    assert sub.horizon == 300 and np.isnan(sub.difficulty) and sc.start.tolist() == [5.0, 5.0]
+    seeded = guidance_route(sub, 0.45)  # what S2's reset asks for: no new search
+    np.testing.assert_array_equal(seeded.points[0], x)
+    np.testing.assert_array_equal(seeded.points[-1], sc.goal)
+    assert seeded.length < route.length
+    # a start whose join to the route crosses the box: nothing seeded, S2 searches itself
+    inside_far = np.array([2.5, 3.6])
+    sub2 = residual_scenario(sc, inside_far, 300, p, p.length - 0.5, route, 0.45)
+    assert not sub2._cache
+
+
+# ---------------------------------------------------------------- the MC
+def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
+    sc = scenario()
+    s1, s2 = Greedy(), Recording(CBFPlanner())
+    dp = DualPlanner(s1, s2, handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
+                     name="DMP-CBF")
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    v = verify(sc, ro.states)
+    assert v.success and out.solved_by == "S2" and out.escalated and out.handover == "interleave"
+    np.testing.assert_array_equal(ro.states[0], sc.start)
+    assert len(ro.controls) == len(ro.states) - 1 == out.s1_steps + out.s2_steps
+    # S2 was asked only for the repair, from where S1 got stuck, along the seeded route
+    assert out.repairs == len(s2.calls) >= 1
+    assert not np.allclose(s2.calls[0]["start"], sc.start) and s2.calls[0]["horizon"] == 12
+    assert s2.calls[0]["seeded"]
+    # the monitor stopped the stuck S1 long before its horizon, and S1 resumed with its history
+    assert s1.calls[0]["monitor"] and out.s1_status == "stalled"
+    assert len(s1.calls) >= 2 and s1.calls[1]["history"] is not None and len(s1.calls[1]["history"]) == 20
+    assert out.s1_steps > 0 and out.s2_steps <= 12 * out.repairs
+    assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
+
+
+def test_failed_interleave_falls_back_to_s2_from_the_start():
+    sc = scenario()
+    s2 = Recording(CBFPlanner(), fail_unless_original=sc.start)
+    dp = DualPlanner(Greedy(), s2, handover="interleave", progress_window=24, name="DMP-CBF")
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    assert verify(sc, ro.states).success and out.solved_by == "S2"
+    assert np.allclose(s2.calls[-1]["start"], sc.start) and len(s2.calls) == out.repairs + 1
+    assert "interleave failed" in out.note and out.s1_steps == 0 and out.s2_steps == ro.steps
+
+
+def test_restart_and_gate_do_not_interleave():
+    sc = scenario()
+    for kw in ({"handover": "restart"}, {"handover": "interleave", "mode": "gate"}):
+        s1, s2 = Greedy(), Recording(CBFPlanner())
+        ro, out = DualPlanner(s1, s2, name="DMP-CBF", **kw).plan_with_outcome(sc, 60.0)
+        assert out.handover == "restart" and out.repairs == 0
+        assert [np.allclose(c["start"], sc.start) for c in s2.calls] == [True]
+        assert not s1.calls[0]["monitor"]
+    with pytest.raises(ValueError, match="handover"):
+        DualPlanner(Greedy(), CBFPlanner(), handover="sometimes")
