@@ -98,6 +98,100 @@ def segment_rect_distance(a: np.ndarray, b: np.ndarray, rects: np.ndarray) -> np
     return np.where(hit, 0.0, dist)
 
 
+def _pair_distance(ax, ay, bx, by, x1, y1, x2, y2) -> np.ndarray:
+    """`segment_rect_pair_distance` on coordinate columns (P,): the operations of
+    `segment_rect_distance`, value for value, on contiguous 1-D arrays."""
+    # endpoint–rectangle distances: max(signed_distance, 0)
+    cx, cy = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+    hx, hy = 0.5 * (x2 - x1), 0.5 * (y2 - y1)
+
+    def point_distance(px, py):
+        qx, qy = np.abs(px - cx) - hx, np.abs(py - cy) - hy
+        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        return np.maximum(np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0), 0.0)
+
+    dist = np.minimum(point_distance(ax, ay), point_distance(bx, by))
+    # corner–segment distances (_point_segment_distance), the four corners as rows
+    abx, aby = bx - ax, by - ay
+    denom = abx * abx + aby * aby
+    px, py = np.stack([x1, x2, x2, x1]), np.stack([y1, y1, y2, y2])  # (4, P)
+    num = (px - ax) * abx + (py - ay) * aby
+    if (denom > 0).all():  # np.where(denom > 0, num / denom, 0) without the where
+        t = num / denom
+    else:
+        pos = denom > 0
+        t = np.where(pos, num / np.where(pos, denom, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    ex, ey = px - (ax + t * abx), py - (ay + t * aby)
+    dist = np.minimum(dist, np.sqrt(ex * ex + ey * ey).min(axis=0))
+    # does the segment meet the closed rectangle (_segments_intersect_rects)
+    ok = None
+    t0, t1 = 0.0, 1.0
+    for lo, hi, p0, dp in ((x1, x2, ax, abx), (y1, y2, ay, aby)):
+        lo, hi = lo - p0, hi - p0
+        par = np.abs(dp) < 1e-15
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if par.any():
+                miss = par & ((lo > 0) | (hi < 0))
+                ok = ~miss if ok is None else ok & ~miss
+                den = np.where(par, 1.0, dp)
+                ta, tb = np.where(par, -np.inf, lo / den), np.where(par, np.inf, hi / den)
+            else:  # the same values without the wheres
+                ta, tb = lo / dp, hi / dp
+        t0 = np.maximum(t0, np.minimum(ta, tb))
+        t1 = np.minimum(t1, np.maximum(ta, tb))
+    hit = t0 <= t1 if ok is None else ok & (t0 <= t1)
+    return np.where(hit, 0.0, dist)
+
+
+def segment_rect_pair_distance(a: np.ndarray, b: np.ndarray, rects: np.ndarray) -> np.ndarray:
+    """Exact distance (P,) from segment a[p]-b[p] to rectangle rects[p], pair by pair.
+
+    The same floating-point operations as `segment_rect_distance`, applied to the
+    listed pairs only (not the full S×M table), so each value is bit-for-bit equal
+    to the corresponding entry of `segment_rect_distance(a, b, rects)`.
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    r = as_rects(rects)
+    cols = [np.ascontiguousarray(x) for x in (a[:, 0], a[:, 1], b[:, 0], b[:, 1], r[:, 0], r[:, 1], r[:, 2], r[:, 3])]
+    return _pair_distance(*cols)
+
+
+def segments_clear_of_rects(a: np.ndarray, b: np.ndarray, rects: np.ndarray, clearance: float) -> np.ndarray:
+    """(S,) boolean: segment a[i]-b[i] keeps at least `clearance` from every rectangle.
+
+    Exactly `segment_rect_distance(a, b, rects).min(axis=1) >= clearance` (all True
+    when there are no rectangles), computed faster: a pair whose segment lies, on one
+    axis, beyond the rectangle's side by more than the clearance plus a rounding
+    margin is certainly clear (its computed distance is at least the clearance too),
+    so the exact distance is evaluated only for the remaining pairs.
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    r = as_rects(rects)
+    if r.shape[0] == 0 or len(a) == 0:
+        return np.ones(len(a), dtype=bool)
+    scale = np.max([np.abs(a).max(), np.abs(b).max(), np.abs(r).max()])  # NaN if any is NaN
+    if not (np.isfinite(scale) and np.isfinite(clearance)):
+        return segment_rect_distance(a, b, r).min(axis=1) >= clearance
+    # The margin dwarfs the rounding error of the distance computation (a few ulps
+    # of the coordinates), so "gap > clearance + margin" in floating point implies
+    # computed distance >= clearance, and no false "clear" can arise.
+    thr = max(float(clearance), 0.0) + 1e-9 * (1.0 + float(scale))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    far = (
+        (lo[:, None, 0] - r[None, :, 2] > thr) | (r[None, :, 0] - hi[:, None, 0] > thr)
+        | (lo[:, None, 1] - r[None, :, 3] > thr) | (r[None, :, 1] - hi[:, None, 1] > thr)
+    )
+    i, j = np.nonzero(~far)
+    ok = np.ones(len(a), dtype=bool)
+    if len(i):
+        d = _pair_distance(a[:, 0][i], a[:, 1][i], b[:, 0][i], b[:, 1][i], r[:, 0][j], r[:, 1][j], r[:, 2][j], r[:, 3][j])
+        ok[i[~(d >= clearance)]] = False
+    return ok
+
+
 def path_clearance(points: np.ndarray, rects: np.ndarray) -> np.ndarray:
     """Distance (T,) from each segment of a polyline (T+1, 2) to the nearest rectangle.
 

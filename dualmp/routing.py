@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .geometry import Bounds, as_rects, in_bounds, min_signed_distance, segment_rect_distance
+from .geometry import Bounds, as_rects, in_bounds, min_signed_distance, segments_clear_of_rects
 
 ARC_STEP = math.radians(15.0)
 
@@ -72,17 +72,88 @@ def _visible(a: np.ndarray, b: np.ndarray, rects: np.ndarray, clearance: float, 
         return np.ones(len(a), dtype=bool)
     ok = np.empty(len(a), dtype=bool)
     for i in range(0, len(a), chunk):
-        d = segment_rect_distance(a[i:i + chunk], b[i:i + chunk], rects)
-        ok[i:i + chunk] = d.min(axis=1) >= clearance
+        ok[i:i + chunk] = segments_clear_of_rects(a[i:i + chunk], b[i:i + chunk], rects, clearance)
     return ok
 
 
-def _lazy_astar(pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearance: float) -> list[int] | None:
+class _EdgeVisibility:
+    """`_visible(pts[u], pts[v])` for the edges u → v that `_lazy_astar` tests,
+    computed in batches.
+
+    One `_visible` call per expansion spends its time on numpy's per-call
+    overhead, not on its few hundred (segment, rectangle) pairs.  So when an
+    expansion of u finds no precomputed edges, the edges out of the next `batch`
+    open nodes not yet covered, taken in order of |start − v| + |v − goal| (the
+    order in which A* tends to reach them), are computed in the same call: all
+    their edges to open nodes that pass the tangent test with a little slack, a
+    superset of what their own expansion will test (nodes only ever close).
+    Every segment keeps the orientation u → v of the test, and `_visible` gives
+    each segment its exact answer whatever else is in the call, so the answers
+    are those of one `_visible` call per expansion.  A tested edge that was not
+    precomputed (a rounding difference in the tangent test) is computed then.
+    """
+
+    _SLACK = 1e-9
+
+    def __init__(self, pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearance: float, batch: int = 32):
+        self.pts, self.radial, self.rects, self.clearance, self.batch = pts, radial, rects, clearance, batch
+        self.known: dict[int, np.ndarray] = {}  # v -> (n,) bool: edge v → x computed
+        self.vis: dict[int, np.ndarray] = {}  # v -> (n,) bool: edge v → x keeps the clearance
+        self.covered = np.zeros(len(pts), dtype=bool)  # nodes with precomputed edges
+        lower = np.linalg.norm(pts - pts[0], axis=1) + np.linalg.norm(pts - pts[1], axis=1)
+        self.order = np.argsort(lower, kind="stable")
+
+    def _tangent_edges(self, w: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Edges (src, dst) from the nodes w to the open nodes that pass the tangent
+        test of `_lazy_astar` at both ends, loosened by _SLACK (and multiplied by |diff|)."""
+        cand = np.flatnonzero(~closed)
+        p, q = self.pts[w], self.pts[cand]
+        dx, dy = q[None, :, 0] - p[:, None, 0], q[None, :, 1] - p[:, None, 1]  # (W, C)
+        lim = (_TANGENT_TOL + self._SLACK) * np.sqrt(dx * dx + dy * dy)
+        rw, rc = self.radial[w], self.radial[cand]
+        tangent = np.abs(dx * rw[:, None, 0] + dy * rw[:, None, 1]) <= lim
+        tangent &= np.abs(dx * rc[None, :, 0] + dy * rc[None, :, 1]) <= lim
+        tangent &= cand[None] != w[:, None]
+        i, j = np.nonzero(tangent)
+        return w[i], cand[j]
+
+    def __call__(self, u: int, cand: np.ndarray, closed: np.ndarray) -> np.ndarray:
+        """(len(cand),) boolean: the edges u → cand keep the clearance.  Called once
+        per node u, when it is expanded (u is closed already)."""
+        row = self.known.pop(u, None)
+        if row is not None:
+            vis = self.vis.pop(u)
+            miss = cand[~row[cand]]
+            if len(miss):
+                vis[miss] = _visible(np.repeat(self.pts[u][None], len(miss), axis=0), self.pts[miss],
+                                     self.rects, self.clearance)
+            return vis[cand]
+        w = self.order[~closed[self.order] & ~self.covered[self.order]][: self.batch]
+        src, dst = self._tangent_edges(w, closed)
+        ok = _visible(self.pts[np.concatenate([np.full(len(cand), u), src])],
+                      self.pts[np.concatenate([cand, dst])], self.rects, self.clearance)
+        n = len(self.pts)
+        slot = np.empty(n, dtype=np.intp)
+        slot[w] = np.arange(len(w))
+        known = np.zeros((len(w), n), dtype=bool)
+        vis = np.zeros((len(w), n), dtype=bool)
+        known[slot[src], dst] = True
+        vis[slot[src], dst] = ok[len(cand):]
+        self.covered[w] = True
+        for v, kr, vr in zip(w.tolist(), known, vis):
+            self.known[v], self.vis[v] = kr, vr
+        return ok[: len(cand)]
+
+
+def _lazy_astar(pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearance: float,
+                batch: int = 32) -> list[int] | None:
     """A* from node 0 (start) to node 1 (goal) on the visibility graph.
 
     Edges are tested only out of expanded nodes, and only along supporting
     (tangent) directions at both corner ends, so most of the O(n²) edges are
     never looked at.  `radial` is zero for the start and goal (no restriction).
+    `batch`: how many other nodes' edges to compute along (see _EdgeVisibility);
+    it changes the speed only, never the result.
     """
     n = len(pts)
     g = np.full(n, np.inf)
@@ -91,6 +162,7 @@ def _lazy_astar(pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearanc
     hdist = np.linalg.norm(pts - pts[1], axis=1)
     g[0] = 0.0
     heap = [(hdist[0], 0)]
+    visible = _EdgeVisibility(pts, radial, rects, clearance, batch)
     while heap:
         _, u = heapq.heappop(heap)
         if closed[u]:
@@ -103,14 +175,18 @@ def _lazy_astar(pts: np.ndarray, radial: np.ndarray, rects: np.ndarray, clearanc
         closed[u] = True
         cand = np.flatnonzero(~closed)
         diff = pts[cand] - pts[u]
-        d = np.linalg.norm(diff, axis=1)
+        # np.linalg.norm(diff, axis=1) and (dirs * rc).sum(axis=1), spelled out on the
+        # columns (the same two products and one sum, so the same values, faster)
+        d = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
         dirs = diff / np.maximum(d, 1e-12)[:, None]
-        tangent = (np.abs(dirs @ radial[u]) <= _TANGENT_TOL) & (np.abs((dirs * radial[cand]).sum(axis=1)) <= _TANGENT_TOL)
+        rc = radial[cand]
+        tangent = (np.abs(dirs @ radial[u]) <= _TANGENT_TOL) & (
+            np.abs(dirs[:, 0] * rc[:, 0] + dirs[:, 1] * rc[:, 1]) <= _TANGENT_TOL)
         better = tangent & (g[u] + d < g[cand])
         cand, d = cand[better], d[better]
         if len(cand) == 0:
             continue
-        vis = _visible(np.repeat(pts[u][None], len(cand), axis=0), pts[cand], rects, clearance)
+        vis = visible(u, cand, closed)
         for v, dv in zip(cand[vis], d[vis]):
             g[v] = g[u] + dv
             prev[v] = u

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from dualmp.geometry import (
     as_rects, count_collisions, disc_path_collision_free, grid_centers, in_bounds, inflate,
     min_signed_distance, occupancy_grid, path_clearance, rect_area, segment_rect_distance,
-    signed_distance,
+    segment_rect_pair_distance, segments_clear_of_rects, signed_distance,
 )
 
 PROP = settings(max_examples=60, deadline=None, derandomize=True,
@@ -171,6 +171,104 @@ def test_touching_segment_is_zero():
     assert segment_rect_distance([[-1.0, 1.0]], [[2.0, 1.0]], r)[0, 0] == 0.0
     assert segment_rect_distance([[0.0, 2.0]], [[2.0, 0.0]], r)[0, 0] == 0.0
     assert segment_rect_distance([[0.0, 2.1]], [[2.1, 0.0]], r)[0, 0] > 0.0
+
+
+# ---------------------------------------------------------------- fast clearance test
+def exact_clear(a, b, R, c):
+    """The reference: exact distances, then the threshold."""
+    return segment_rect_distance(a, b, R).min(axis=1) >= c
+
+
+@st.composite
+def clearance_cases(draw):
+    """Rectangles, a clearance and segments, most of them on the boundary of the
+    test: tangent to a rounded (inflated) rectangle, ending on it, running along
+    a side at exactly the clearance, or whose bounding box lies beyond a side by
+    exactly the clearance (plus the fast test's margin, or an ulp either way)."""
+    R = np.array(draw(st.lists(rects(), min_size=1, max_size=5)))
+    c = draw(st.sampled_from([0.0, 0.1, 0.25, 0.45, 1.0, 2.5]))
+    A, B = [], []
+    for _ in range(draw(st.integers(1, 10))):
+        x1, y1, x2, y2 = R[draw(st.integers(0, len(R) - 1))]
+        kind = draw(st.sampled_from(["free", "corner", "side", "end", "gap"]))
+        t = draw(st.floats(-3.0, 3.0))
+        s = draw(st.floats(-3.0, 3.0))
+        if kind == "free":
+            a, b = np.array([draw(coord), draw(coord)]), np.array([draw(coord), draw(coord)])
+        elif kind == "corner":  # tangent to the quarter circle of radius c around a corner
+            k = draw(st.integers(0, 3))
+            cx, cy = (x1, x2, x2, x1)[k], (y1, y1, y2, y2)[k]
+            th = (math.pi, 1.5 * math.pi, 0.0, 0.5 * math.pi)[k] + draw(st.floats(0.0, math.pi / 2))
+            n = np.array([math.cos(th), math.sin(th)])
+            p0 = np.array([cx, cy]) + c * n
+            a, b = p0 + t * np.array([-n[1], n[0]]), p0 + s * np.array([-n[1], n[0]])
+        elif kind == "side":  # along the top side, at exactly the clearance
+            a, b = np.array([x1 + t, y2 + c]), np.array([x2 + s, y2 + c])
+        elif kind == "end":  # ends at the clearance from the right side
+            a = np.array([x2 + c, draw(st.floats(y1, y2))])
+            b = a + np.array([abs(t) + 0.1, s])
+        else:  # a vertical segment right of the box, at the edge of the fast test
+            scale = float(np.abs(R).max())
+            off = draw(st.sampled_from([0.0, 1e-9 * (1 + scale), 2e-9 * (1 + scale), 1e-12, 1e-7]))
+            x = x2 + c + off
+            x = draw(st.sampled_from([x, np.nextafter(x, -np.inf), np.nextafter(x, np.inf)]))
+            a, b = np.array([x, y1 + t]), np.array([x, y2 + s])
+        if draw(st.booleans()):
+            a, b = b, a
+        A.append(a)
+        B.append(b)
+    A, B = np.array(A, dtype=float), np.array(B, dtype=float)
+    if draw(st.booleans()):  # the clearance equal to one of the computed distances
+        D = segment_rect_distance(A, B, R)
+        c = float(D.flat[draw(st.integers(0, D.size - 1))])
+    return A, B, R, c
+
+
+@PROP
+@given(case=clearance_cases())
+def test_segments_clear_of_rects_equals_exact(case):
+    A, B, R, c = case
+    np.testing.assert_array_equal(segments_clear_of_rects(A, B, R, c), exact_clear(A, B, R, c))
+    # and the pairwise distances are those of the full table, bit for bit
+    I, J = np.meshgrid(np.arange(len(A)), np.arange(len(R)), indexing="ij")
+    P = segment_rect_pair_distance(A[I.ravel()], B[I.ravel()], R[J.ravel()]).reshape(I.shape)
+    np.testing.assert_array_equal(P, segment_rect_distance(A, B, R))
+
+
+def test_segments_clear_of_rects_on_the_boundary():
+    r = np.array([[0.0, 0.0, 1.0, 1.0], [5.0, 5.0, 6.0, 7.0]])
+    c = 0.5
+    a = np.array([[-1.0, 1.5], [1.5, -1.0], [0.0, 1.6], [-2.0, 0.5], [0.5, 0.5], [3.0, 3.0]])
+    b = np.array([[2.0, 1.5], [1.5, 2.0], [3.0, 1.6], [-0.5, 0.5], [0.5, 0.5], [3.0, 3.0]])
+    d = segment_rect_distance(a, b, r).min(axis=1)
+    np.testing.assert_array_equal(d[:2], [0.5, 0.5])  # exactly at the clearance: clear
+    got = segments_clear_of_rects(a, b, r, c)
+    np.testing.assert_array_equal(got, d >= c)
+    np.testing.assert_array_equal(got, [True, True, True, True, False, True])
+    # an ulp closer is not clear
+    y = np.nextafter(1.5, 0.0)
+    near = segments_clear_of_rects([[-1.0, y]], [[2.0, y]], r, c)
+    assert not near[0] and not exact_clear(np.array([[-1.0, y]]), np.array([[2.0, y]]), r, c)[0]
+    for cc in (np.nextafter(c, 0.0), c, np.nextafter(c, 1.0)):
+        np.testing.assert_array_equal(segments_clear_of_rects(a, b, r, cc), exact_clear(a, b, r, cc))
+    # a segment beyond the side by more than c in floating point, yet at computed
+    # distance < c: a pre-test without a rounding margin would call it clear
+    x1, x2, c, x = -48.34723644714709, -32.06315868706167, 0.1, -31.96315868706167
+    r1, a1, b1 = np.array([[x1, 0.0, x2, 1.0]]), np.array([[x, 0.2]]), np.array([[x, 0.8]])
+    assert x - x2 > c and segment_rect_distance(a1, b1, r1)[0, 0] < c
+    assert not segments_clear_of_rects(a1, b1, r1, c)[0]
+    # no rectangles or no segments
+    assert segments_clear_of_rects(a, b, np.zeros((0, 4)), c).all()
+    assert segments_clear_of_rects(a[:0], b[:0], r, c).shape == (0,)
+
+
+def test_segments_clear_of_rects_non_finite_inputs():
+    r = np.array([[0.0, 0.0, 1.0, 1.0]])
+    a = np.array([[np.nan, 3.0], [np.inf, 3.0], [3.0, 3.0]])
+    b = np.array([[3.0, 3.0], [4.0, 3.0], [4.0, 3.0]])
+    with np.errstate(invalid="ignore"):
+        for c in (0.5, np.inf, np.nan):
+            np.testing.assert_array_equal(segments_clear_of_rects(a, b, r, c), exact_clear(a, b, r, c))
 
 
 # ---------------------------------------------------------------- grazing a corner

@@ -330,6 +330,117 @@ def test_pruned_search_matches_exhaustive_on_seeded_worlds():
     assert bent >= 12, (bent, blocked)
 
 
+# ---------------------------------------------------------------- fast visibility, batched search
+def reference_lazy_astar(pts, radial, rects, clearance):
+    """The search as first written: one exact visibility call per expansion
+    (segment_rect_distance for every candidate edge and every rectangle)."""
+    n = len(pts)
+    g = np.full(n, np.inf)
+    prev = np.full(n, -1)
+    closed = np.zeros(n, dtype=bool)
+    hdist = np.linalg.norm(pts - pts[1], axis=1)
+    g[0] = 0.0
+    heap = [(hdist[0], 0)]
+    while heap:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        if u == 1:
+            path = [1]
+            while path[-1] != 0:
+                path.append(int(prev[path[-1]]))
+            return path[::-1]
+        closed[u] = True
+        cand = np.flatnonzero(~closed)
+        diff = pts[cand] - pts[u]
+        d = np.linalg.norm(diff, axis=1)
+        dirs = diff / np.maximum(d, 1e-12)[:, None]
+        tol = routing._TANGENT_TOL
+        tangent = (np.abs(dirs @ radial[u]) <= tol) & (np.abs((dirs * radial[cand]).sum(axis=1)) <= tol)
+        better = tangent & (g[u] + d < g[cand])
+        cand, d = cand[better], d[better]
+        if len(cand) == 0:
+            continue
+        a = np.repeat(pts[u][None], len(cand), axis=0)
+        vis = segment_rect_distance(a, pts[cand], rects).min(axis=1) >= clearance
+        for v, dv in zip(cand[vis], d[vis]):
+            g[v] = g[u] + dv
+            prev[v] = u
+            heapq.heappush(heap, (g[v] + hdist[v], int(v)))
+    return None
+
+
+def graph_of(start, goal, rects, bounds, clearance):
+    """The node set of shortest_path (start, goal, kept corner nodes) and radials."""
+    nodes, radial = routing._corner_nodes(rects, clearance)
+    keep = in_bounds(nodes, bounds) & (min_signed_distance(nodes, rects) >= clearance)
+    pts = np.concatenate([np.stack([start, goal]), nodes[keep]])
+    return pts, np.concatenate([np.zeros((2, 2)), radial[keep]])
+
+
+class CheckedEdgeVisibility(routing._EdgeVisibility):
+    """Checks every answer of the batched visibility against the exact test."""
+
+    answers = 0
+
+    def __call__(self, u, cand, closed):
+        got = super().__call__(u, cand, closed)
+        a = np.repeat(self.pts[u][None], len(cand), axis=0)
+        np.testing.assert_array_equal(got, segment_rect_distance(a, self.pts[cand], self.rects).min(axis=1) >= self.clearance)
+        CheckedEdgeVisibility.answers += len(cand)
+        return got
+
+
+def assert_same_search(start, goal, rects, bounds, clearance):
+    pts, rad = graph_of(start, goal, rects, bounds, clearance)
+    ref = reference_lazy_astar(pts, rad, rects, clearance)
+    for batch in (0, 1, 32, 10**6):
+        assert routing._lazy_astar(pts, rad, rects, clearance, batch=batch) == ref
+    plain, routing._EdgeVisibility = routing._EdgeVisibility, CheckedEdgeVisibility
+    try:
+        assert routing._lazy_astar(pts, rad, rects, clearance) == ref
+    finally:
+        routing._EdgeVisibility = plain
+    # corner-node segments sit at the clearance (to 1e-6): the fast test must agree there
+    i, j = np.triu_indices(len(pts), k=1)
+    if len(i) > 20000:
+        pick = np.random.default_rng(0).choice(len(i), 20000, replace=False)
+        i, j = i[pick], j[pick]
+    exact = segment_rect_distance(pts[i], pts[j], rects).min(axis=1) >= clearance
+    np.testing.assert_array_equal(routing._visible(pts[i], pts[j], rects, clearance), exact)
+    np.testing.assert_array_equal(routing._visible(pts[j], pts[i], rects, clearance),
+                                  segment_rect_distance(pts[j], pts[i], rects).min(axis=1) >= clearance)
+    return ref
+
+
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(world=box_worlds())
+def test_batched_search_equals_the_per_expansion_search(world):
+    rects, start, goal, clearance = world
+    if (min_signed_distance(np.stack([start, goal]), rects) < clearance).any():
+        return
+    assert_same_search(start, goal, rects, BOUNDS, clearance)
+
+
+def test_batched_search_equals_the_per_expansion_search_on_cluttered_maps():
+    """Maps like the LSM family's: 20 boxes on a 60 m square."""
+    rng = np.random.default_rng(7)
+    bounds = (0.0, 60.0, 0.0, 60.0)
+    bent = 0
+    for _ in range(4):
+        c = rng.uniform(5.0, 55.0, (20, 2))
+        half = rng.uniform(0.5, 4.0, (20, 2))
+        rects = np.hstack([c - half, c + half])
+        start, goal = np.array([2.0, rng.uniform(2, 58)]), np.array([58.0, rng.uniform(2, 58)])
+        clearance = 0.3
+        if (min_signed_distance(np.stack([start, goal]), rects) < clearance).any():
+            continue
+        ref = assert_same_search(start, goal, rects, bounds, clearance)
+        bent += ref is not None and len(ref) > 3
+    assert bent >= 2
+    assert CheckedEdgeVisibility.answers > 1000
+
+
 # ---------------------------------------------------------------- polyline helpers
 POLY = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 4.0], [0.0, 8.0]])
 
