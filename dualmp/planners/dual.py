@@ -313,8 +313,9 @@ class DualPlanner:
             return self._finish(ro1, None, "S1", ok1, c1, out)
 
         best, best_c, best_sys, best_ok = ro1, c1, "S1", ok1
-        if route is not None:
-            comp, s1_extra, s2_time = self._interleave(sc, ro1, route, key, budget_s, t0, out)
+        inter = self._interleave(sc, ro1, route, key, budget_s, t0, out) if route is not None else None
+        if inter is not None:
+            comp, _, s2_time = inter
             okc, cc = _score(sc, comp)
             out.escalated = True
             out.s2_status, out.s2_correctness = comp.status, cc
@@ -380,50 +381,52 @@ class DualPlanner:
         return self._finish(best, ro2, best_sys, best_ok, best_c, out)
 
     def _interleave(self, sc: Scenario, ro1: Rollout, route, key: float, budget_s: float, t0: float,
-                    out: DualOutcome) -> tuple[Rollout, float, float]:
+                    out: DualOutcome) -> tuple[Rollout, float, float] | None:
         """S2 takes over from the rejected S1 rollout's verified prefix (backed off
         ``backoff_steps`` before its best point along the route), drives
         ``repair_steps`` steps, and hands back to S1 (resumed with its real
         context window and last control, under the progress monitor); repeated
-        until the goal, a failure, the budget or ``max_repairs``.  Returns the
-        composite rollout (over the whole query), the S1 time and the S2 time."""
+        until the goal, a failure or the budget.  After ``max_repairs`` hand-backs,
+        or when a resumed S1 gets nowhere, S2 keeps driving in windows of
+        ``repair_steps`` as long as each window makes route progress.  Returns the
+        composite rollout (over the whole query), the S1 time and the S2 time;
+        None when the rejected rollout made no progress worth keeping."""
         L = int(getattr(self.s1, "L", 20))
-        states, controls = ro1.states, ro1.controls
         xs: list[np.ndarray] = []
         us: list[np.ndarray] = []
-        drivers: list[str] = []
         s_at, left = 0.0, int(sc.horizon)
         s1_t = s2_t = 0.0
         status, err = "timeout", ""
-        cut_states, cut_controls = states, controls
-        to_goal = False
+        cut_states, cut_controls = ro1.states, ro1.controls
+        s2_only = False  # S1 is not handed control again
         while True:
-            kv = verified_prefix(sc, cut_states)
-            prog = RouteProgress(route.points, s_at).along(cut_states[: kv + 1])
-            k = handover_index(prog, kv, self.backoff_steps)
-            gained = float(prog[k] - s_at) if len(prog) else 0.0
-            xs.append(cut_states[: k + 1] if not xs else cut_states[1: k + 1])
-            us.append(cut_controls[:k])
-            drivers.append("S1")
-            s_at = float(prog[k]) if len(prog) else s_at
-            left -= k
-            out.s1_steps += k
-            if gained < self.progress_gain or out.repairs >= self.max_repairs:
-                to_goal = True  # S1 is not getting anywhere from here: S2 drives on to the goal
+            rejected = None
+            if cut_states is not None:  # cut the S1 piece where S2 takes over
+                kv = verified_prefix(sc, cut_states)
+                prog = RouteProgress(route.points, s_at).along(cut_states[: kv + 1])
+                k = handover_index(prog, kv, self.backoff_steps)
+                gained = float(prog[k] - s_at)
+                if not xs and gained < self.progress_gain:
+                    return None  # S1 got nowhere: nothing to keep, S2 solves the query from the start
+                xs.append(cut_states[: k + 1] if not xs else cut_states[1: k + 1])
+                us.append(cut_controls[:k])
+                # DMP-Warm: S2 is warm-started from the rejected part of S1's rollout, from the cut on
+                rejected = cut_states[k:] if self.warm and len(cut_states) - k > 1 else None
+                s_at, left = float(prog[k]), left - k
+                out.s1_steps += k
+                s2_only = s2_only or gained < self.progress_gain or out.repairs >= self.max_repairs
             remaining = budget_s - (time.perf_counter() - t0)
-            if left <= 0:
-                status, err = "timeout", f"horizon of {sc.horizon} steps exhausted"
-                break
-            if remaining <= 0:
-                status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded"
+            if left <= 0 or remaining <= 0:
+                status, err = "timeout", ("horizon exhausted" if left <= 0 else f"budget of {budget_s:g} s exceeded")
                 break
             x = np.concatenate(xs)[-1]
-            steps = left if (to_goal or self.repair_steps == 0) else min(self.repair_steps, left)
+            steps = left if self.repair_steps == 0 else min(self.repair_steps, left)
             sub = residual_scenario(sc, x, steps, RouteProgress(route.points, s_at), s_at, route, key)
             a = time.perf_counter()
-            ro2 = self._call(self.s2, sub, remaining, None)
+            ro2 = self._call(self.s2, sub, remaining, rejected)
             s2_t += time.perf_counter() - a
             out.repairs += 1
+            out.warm_started = out.warm_started or rejected is not None
             xs.append(ro2.states[1:])
             us.append(ro2.controls)
             out.s2_steps += ro2.steps
@@ -431,10 +434,17 @@ class DualPlanner:
             if ro2.status == "reached":
                 status, err = "reached", ""
                 break
-            if ro2.status != "timeout" or ro2.steps < steps or to_goal:
-                status, err = ro2.status, f"S2 repair {out.repairs}: {ro2.error}"
+            if ro2.status != "timeout" or ro2.steps < steps:
+                status, err = ro2.status, f"S2 window {out.repairs}: {ro2.error}"
                 break
-            s_at = float(RouteProgress(route.points, s_at).along(ro2.states)[-1])
+            s_new = float(RouteProgress(route.points, s_at).along(ro2.states)[-1])
+            if s2_only:
+                if s_new - s_at < self.progress_gain:
+                    status, err = "stalled", f"S2 window {out.repairs} made no route progress"
+                    break
+                s_at, cut_states, cut_controls = s_new, None, None
+                continue
+            s_at = s_new
             # S1 resumes where S2 stopped
             path = np.concatenate(xs)
             remaining = budget_s - (time.perf_counter() - t0)
@@ -452,9 +462,8 @@ class DualPlanner:
             cut_states, cut_controls = r1.states, r1.controls
         S = np.concatenate(xs)
         U = np.concatenate(us) if us else np.zeros((0, 2))
-        name = f"{self.name}:interleave"
-        return (Rollout(S, U, status, name, s1_t + s2_t, {"repairs": out.repairs}, err, source="S2"),
-                s1_t, s2_t)
+        return (Rollout(S, U, status, f"{self.name}:interleave", s1_t + s2_t, {"repairs": out.repairs}, err,
+                        source="S2"), s1_t, s2_t)
 
     def _finish(self, chosen: Rollout, other: Rollout | None, system: str, ok: bool, corr: float,
                 out: DualOutcome) -> tuple[Rollout, DualOutcome]:

@@ -171,13 +171,16 @@ class SafetyFilter:
             tiers.append(self.escape)
         return tiers, [np.linalg.norm(t - u[None], axis=1) for t in tiers]
 
-    def choose(self, x: np.ndarray, u: np.ndarray, next_state) -> np.ndarray | None:
+    def choose(self, x: np.ndarray, u: np.ndarray, next_state, proposal_rejected: bool = False) -> np.ndarray | None:
         """The filtered control for proposal u: u itself when admissible, else the best
         of the first non-empty tier (None when no candidate is admissible).  Tiers are
-        checked one at a time: most interventions end at the small rotations."""
+        checked one at a time: most interventions end at the small rotations.
+        ``proposal_rejected``: the caller already found u (clipped) inadmissible with
+        the same exact test, so tier 1 is not checked again."""
         tiers, keys = self.candidates(x, u)
         dx = self.point_dist(x[None]) if len(self.rects) else None
-        for t, k in zip(tiers, keys):
+        start = 1 if proposal_rejected else 0
+        for t, k in zip(tiers[start:], keys[start:]):
             xn = next_state(x, t)
             m = self.admissible(x, xn, dx)
             if m.any():
@@ -337,7 +340,7 @@ class NeuralPlanner:
             if ok:
                 a0, a1 = ux, uy
             else:
-                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states)
+                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_rejected=True)
                 interventions += 1
                 if u is None:
                     status, err = "infeasible", f"no admissible control at step {t}"
