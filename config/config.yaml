@@ -121,3 +121,12 @@ dual:
   time_quantile: 0.5
   time_neighbours: 25
   budget_factor: 1.0
+  # (ours) S2 takes over where a rejected S1 rollout went wrong and hands back
+  # to S1 (docs/dual.md); "restart" is the paper's S2-from-scratch.  Tuned on the
+  # probe split (docs/results.md).
+  handover: interleave
+  progress_window: 80  # steps without progress_gain (m) of progress stop S1
+  progress_gain: 0.3
+  repair_steps: 40     # S2 steps per repair
+  backoff_steps: 10    # S2 takes over this many steps before S1's best point
+  max_repairs: 3       # hand-backs to S1; then S2 drives on while it progresses

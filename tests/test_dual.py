@@ -249,8 +249,12 @@ def test_make_configuration_builds_the_six_planners(checkpoint):
         p = make_configuration(name, {}, paths)
         assert isinstance(p, DualPlanner) and p.name == name and p.mode == "mc" and p.warm == warm
         assert isinstance(p.s1, NeuralPlanner) and isinstance(p.s2, s2cls)
+        assert p.handover == "interleave" and p.progress_window == 80  # DualSettings defaults
     g = make_configuration("DMP-CBF-Gate", {"dual": {"threshold": 0.5}}, paths)
     assert g.mode == "gate" and g.threshold == 0.5 and g.name == "DMP-CBF-Gate"
+    assert g.handover == "restart"  # the authors' runner never interleaves
+    r = make_configuration("DMP-MPC", {"dual": {"handover": "restart"}}, paths)
+    assert r.handover == "restart"
     with pytest.raises(ValueError, match="model_paths\\['mpc'\\]"):
         make_configuration("DMP-Warm", {}, {"cbf": checkpoint})
     with pytest.raises(ValueError, match="unknown configuration"):

@@ -158,12 +158,13 @@ class DualSettings:
     # (ours) what S2 does with a rejected S1 rollout in "mc" mode (docs/dual.md):
     # "restart" = the paper: S2 solves the query again from the start;
     # "interleave" = S2 takes over where S1 went wrong, for repair_steps steps, then S1 resumes
-    handover: str = "restart"
+    # (the configured default; DualPlanner itself defaults to the paper's restart)
+    handover: str = "interleave"
     repair_steps: int = 40  # S2 steps per repair (0: S2 drives on to the goal)
     backoff_steps: int = 10  # S2 takes over this many steps before S1's best point
-    progress_window: int = 40  # S1 stops when its progress along the route ...
+    progress_window: int = 80  # S1 stops when its progress along the route ...
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
-    max_repairs: int = 8  # hand-backs to S1 per instance; then S2 drives on to the goal
+    max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
 
 
 # ---------------------------------------------------------------- planner
@@ -189,8 +190,8 @@ class DualPlanner:
     def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
                  name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
-                 backoff_steps: int = 10, progress_window: int = 40, progress_gain: float = 0.3,
-                 max_repairs: int = 8) -> None:
+                 backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
+                 max_repairs: int = 3) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
