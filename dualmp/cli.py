@@ -200,6 +200,15 @@ def cmd_bench(a: argparse.Namespace) -> None:
         from .bench import run_s1
 
         run_s1(a, cfg, log=_log)
+    elif a.what == "handover":
+        from .bench import run_handover
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = None  # the hand-over defaults, not the S2 solver list
+        run_handover(a, cfg, log=_log)
+
+
+BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -263,17 +272,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--log-csv", help="per-epoch loss terms")
     s.set_defaults(func=cmd_train)
 
-    s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers side by side")
-    s.add_argument("what", choices=["s2", "s1"])
+    s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
+    s.add_argument("what", choices=["s2", "s1", "handover"])
     s.add_argument("--config", nargs="+", default=["config/config.yaml"])
     s.add_argument("--instances-dir", default="data/instances")
     s.add_argument("--families", nargs="+")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
-    s.add_argument("--variants", nargs="+", default=["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"])
+    s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
+                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
+    s.add_argument("--split", default="probe", help="handover: the split to tune on")
+    s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
     s.add_argument("--timeout", type=float, default=60.0)
     s.add_argument("--models-dir", default="data/models", help="s1: base models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
-    s.add_argument("--out", help="report (default reports/bench/{s1,s2}.md)")
+    s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)
     return p
 
