@@ -1,9 +1,14 @@
 """The nonlinear MPC System-2 (dualmp.planners.mpc): closed-loop behaviour on
 hand-made scenarios, the model inside the NLP, failure handling.
 
-Every planner here uses jit=False so no C compilation happens in the test run.
+Every planner here uses jit=False; the one JIT test compiles a tiny NLP (~1 s).
 """
 from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -183,3 +188,30 @@ def test_compiled_solver_cache_is_keyed_by_the_nlp_only(monkeypatch, tmp_path):
     assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, replan_deviation=2.0, max_fallback=3))) == p0
     assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, w_pos=10.0))) != p0
     assert mpcmod._cache_path(key(mpcmod.MPCSettings(jit=True, n_obstacles=4))) != p0
+
+
+@pytest.mark.skipif(not (shutil.which("gcc") or shutil.which("cc")), reason="no C compiler")
+def test_jit_files_stay_out_of_the_working_directory(tmp_path):
+    """Building a JIT solver, and loading it from the disk cache in another process,
+    leave no jit_tmp*.c / tmp_casadi_compiler_shell*.so in a working directory.
+    (With CasADi's default the library's path in the saved solver was the build's
+    working directory, and every load unpacked the library there again.)  The
+    build's files are gone after it; the load unpacks the library into <cache>/jit/."""
+    cache = tmp_path / "cache"
+    code = ("from dualmp.planners import mpc; "
+            "S = mpc.MPCSettings(jit=True, horizon=3, n_obstacles=1); "  # a tiny NLP: compiles in ~1 s
+            "n = mpc.build_nlp('ipopt', S, 0.075); "
+            "print(n.solver.name(), mpc._cache_path(mpc.nlp_key('ipopt', S, 0.075)).exists())")
+    env = {**os.environ, "DUALMP_CACHE_DIR": str(cache)}
+    for run in ("build", "load"):
+        cwd = tmp_path / run
+        cwd.mkdir()
+        out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split() == ["mpc_ipopt", "True"]
+        for d in tmp_path.iterdir():
+            if d != cache:
+                assert list(d.iterdir()) == [], (run, d.name)
+        left = sorted(p.suffix for p in (cache / "jit").glob("*"))
+        assert left == ([] if run == "build" else [".so"]), (run, left)

@@ -47,6 +47,7 @@ See docs/mpc.md for the measured numbers.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field, replace
 import hashlib
 import inspect
@@ -54,6 +55,7 @@ import math
 import os
 from pathlib import Path
 import shutil
+import tempfile
 import time
 from typing import Any
 
@@ -177,8 +179,10 @@ def mpc_step_function(dt: float):
 def _solver_options(solver: str, S: MPCSettings, eq: list[bool]) -> tuple[str, dict]:
     opts: dict[str, Any] = {"expand": True, "print_time": False}
     if S.jit:
+        # the shell compiler's files (jit_tmp*.c, tmp_casadi_compiler_shell*.o/.so) go to
+        # <cache>/jit/, not the working directory: see _jit_directory
         opts.update({"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_serialize": "embed",
-                     "jit_options": {"flags": ["-O1"], "verbose": False}})
+                     "jit_options": {"flags": ["-O1"], "verbose": False, "directory": _jit_directory()}})
     if solver == "ipopt":
         opts["ipopt"] = {
             "print_level": 0, "sb": "yes", "max_iter": S.max_iter, "tol": S.tol,
@@ -214,6 +218,34 @@ def nlp_key(solver: str, settings: MPCSettings, dt: float) -> tuple:
     return (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
 
 
+def _cache_root() -> Path:
+    """$DUALMP_CACHE_DIR (default ~/.cache/dualmp), as an absolute path."""
+    return Path(os.environ.get("DUALMP_CACHE_DIR", Path.home() / ".cache" / "dualmp")).expanduser().absolute()
+
+
+def _jit_directory() -> str:
+    """The directory for CasADi's JIT files: <cache>/jit/ (a private temporary
+    directory when the cache is not writable).
+
+    The shell compiler writes its object and shared library under its
+    `directory` option, by default the working directory, and removes them when
+    the compiled function is freed (at exit at the latest).  But the library's
+    path is recorded in the saved solver, and loading it ("embed") unpacks the
+    library to that path again and leaves it there: with the default, every
+    cached solver left a ~1 MB tmp_casadi_compiler_shell*.so in the directory it
+    had been built from, whatever the loading process's working directory.  In
+    <cache>/jit/ the unpacked library is cache content, reused by later loads.
+    (The generated C source of an NLP is written to the working directory
+    whatever the option: `_build_nlp` compiles from within this directory.)
+    """
+    d = _cache_root() / "jit"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        d = Path(tempfile.mkdtemp(prefix="dualmp-jit-"))
+    return str(d) + os.sep
+
+
 def _cache_path(key: tuple) -> Path:
     """On-disk home of a JIT-compiled solver, keyed by everything that shapes it:
     the settings, dt, the CasADi version and the source of the NLP code."""
@@ -221,13 +253,12 @@ def _cache_path(key: tuple) -> Path:
 
     try:
         src = "".join(inspect.getsource(f) for f in (
-            build_nlp, _build_nlp, _solver_options, _h_distance, _h_superellipse, mpc_step_function,
-            step_casadi, drift_casadi, dynamics._field))
+            build_nlp, _build_nlp, _solver_options, _jit_directory, _h_distance, _h_superellipse,
+            mpc_step_function, step_casadi, drift_casadi, dynamics._field))
     except (OSError, TypeError):  # no source available: key on the file contents instead
         src = Path(__file__).read_bytes().hex() + Path(dynamics.__file__).read_bytes().hex()
     digest = hashlib.sha256(repr((key, ca.__version__, src)).encode()).hexdigest()[:16]
-    root = Path(os.environ.get("DUALMP_CACHE_DIR", Path.home() / ".cache" / "dualmp"))
-    return root / f"mpc_{key[0]}_{digest}.casadi"
+    return _cache_root() / f"mpc_{key[0]}_{digest}.casadi"
 
 
 def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
@@ -322,7 +353,14 @@ def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool 
     if make_solver:
         nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": p_all}
         plugin, opts = _solver_options(solver, S, eq)
-        sol = ca.nlpsol(f"mpc_{solver}", plugin, nlp, opts)
+        if S.jit:
+            # CasADi writes the NLP functions' generated source relative to the working
+            # directory (its "directory" option covers the compiler's files only), so
+            # compile from within the JIT directory
+            with contextlib.chdir(opts["jit_options"]["directory"]):
+                sol = ca.nlpsol(f"mpc_{solver}", plugin, nlp, opts)
+        else:
+            sol = ca.nlpsol(f"mpc_{solver}", plugin, nlp, opts)
     eqa = np.array(eq)
     return _Nlp(sol, n, len(eqa), np.zeros(len(eqa)), np.where(eqa, 0.0, np.inf), eqa,
                 np.array(idx_z), np.array(idx_v), 0.0, solver)
