@@ -172,3 +172,25 @@ def test_restart_and_gate_do_not_interleave():
         assert not s1.calls[0]["monitor"]
     with pytest.raises(ValueError, match="handover"):
         DualPlanner(Greedy(), CBFPlanner(), handover="sometimes")
+
+
+def test_interleave_gives_up_once_repairs_cost_more_than_a_fresh_solve():
+    sc = scenario()
+    s2 = Recording(CBFPlanner())
+    # no hand-back (max_repairs=0): S2 drives on in 12-step windows, which the cap cuts short
+    dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
+                     name="DMP-CBF")
+    dp.time_model(sc.family).observe(sc.difficulty, 1e-6)  # a fresh S2 solve "takes" 1 µs
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    assert out.repairs == 1  # the first window ran; before the second the cap fired
+    assert np.allclose(s2.calls[-1]["start"], sc.start) and len(s2.calls) == 2
+    assert "expected S2 time" in out.note and verify(sc, ro.states).success
+    # the same without S2-time data: no cap, the S2 windows carry on to the goal
+    s2 = Recording(CBFPlanner())
+    dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
+                     name="DMP-CBF")
+    ro, out = dp.plan_with_outcome(sc, 60.0)
+    assert verify(sc, ro.states).success and out.repairs == len(s2.calls) > 1
+    assert not any(np.allclose(c["start"], sc.start) for c in s2.calls)
+    with pytest.raises(ValueError, match="repair_budget"):
+        DualPlanner(Greedy(), CBFPlanner(), repair_budget=0)

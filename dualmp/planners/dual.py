@@ -165,6 +165,7 @@ class DualSettings:
     progress_window: int = 80  # S1 stops when its progress along the route ...
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
+    repair_budget: float = 1.0  # give up interleaving once its S2 time exceeds this x the expected S2 time
 
 
 # ---------------------------------------------------------------- planner
@@ -191,7 +192,7 @@ class DualPlanner:
                  name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
-                 max_repairs: int = 3) -> None:
+                 max_repairs: int = 3, repair_budget: float = 1.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -202,6 +203,9 @@ class DualPlanner:
         self.repair_steps, self.backoff_steps = int(repair_steps), int(backoff_steps)
         self.progress_window, self.progress_gain = int(progress_window), float(progress_gain)
         self.max_repairs = int(max_repairs)
+        if not repair_budget > 0:
+            raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
+        self.repair_budget = float(repair_budget)
         if self.handover == "interleave":
             RouteMonitor(RouteProgress(np.zeros((2, 2))), self.progress_window, self.progress_gain)  # validates
         if not 0.0 < threshold <= 1.0:
@@ -387,12 +391,15 @@ class DualPlanner:
         ``backoff_steps`` before its best point along the route), drives
         ``repair_steps`` steps, and hands back to S1 (resumed with its real
         context window and last control, under the progress monitor); repeated
-        until the goal, a failure or the budget.  After ``max_repairs`` hand-backs,
+        until the goal, a failure, the budget, or S2 time beyond ``repair_budget`` x
+        the expected time of a fresh S2 solve (then solving from the start is
+        the better bet; no cap before the time model has data).  After ``max_repairs`` hand-backs,
         or when a resumed S1 gets nowhere, S2 keeps driving in windows of
         ``repair_steps`` as long as each window makes route progress.  Returns the
         composite rollout (over the whole query), the S1 time and the S2 time;
         None when the rejected rollout made no progress worth keeping."""
         L = int(getattr(self.s1, "L", 20))
+        est = self.time_model(sc.family).estimate(float(sc.difficulty))  # a fresh S2 solve's expected time
         xs: list[np.ndarray] = []
         us: list[np.ndarray] = []
         s_at, left = 0.0, int(sc.horizon)
@@ -419,6 +426,10 @@ class DualPlanner:
             remaining = budget_s - (time.perf_counter() - t0)
             if left <= 0 or remaining <= 0:
                 status, err = "timeout", ("horizon exhausted" if left <= 0 else f"budget of {budget_s:g} s exceeded")
+                break
+            if est is not None and s2_t > self.repair_budget * est:
+                status, err = "timeout", (f"S2 repairs took {s2_t:.3g} s > {self.repair_budget:g} x the expected "
+                                          f"S2 time {est:.3g} s: solving from the start instead")
                 break
             x = np.concatenate(xs)[-1]
             steps = left if self.repair_steps == 0 else min(self.repair_steps, left)

@@ -212,3 +212,4 @@ properties:
       progress_window: {type: integer, minimum: 1}
       progress_gain: {type: number, minimum: 0}
       max_repairs: {type: integer, minimum: 0}
+      repair_budget: {type: number, exclusiveMinimum: 0}
