@@ -157,19 +157,31 @@ class SafetyFilter:
             ok[k] = d >= self.need
         return ok
 
+    def _tier(self, i: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Tier i's candidate controls (unclipped)."""
+        if i == 0:
+            return u[None]
+        if i == 1:
+            return self.rot_small @ u
+        if i == 2:
+            return np.stack([0.6 * u, 0.3 * u])
+        if i == 3:
+            return self.rot_large @ u
+        if i == 4:
+            return goal_directed_control(x, self.sc.goal, self.coef, self.sc.u_max)[None]
+        if i == 5:
+            return np.zeros((1, 2))
+        return self.escape
+
+    @property
+    def n_tiers(self) -> int:
+        return 6 if self.escape is None else 7
+
     def candidates(self, x: np.ndarray, u: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Candidate controls per tier (the proposal first) and their closeness keys."""
-        sc = self.sc
-        um = sc.u_max
-        t2 = self.rot_small @ u
-        t3 = np.stack([0.6 * u, 0.3 * u])
-        t4 = self.rot_large @ u
-        t5 = goal_directed_control(x, sc.goal, self.coef, um)[None]
-        t6 = np.zeros((1, 2))
-        tiers = [np.clip(t, -um, um) for t in (u[None], t2, t3, t4, t5, t6)]
-        if self.escape is not None:
-            tiers.append(self.escape)
-        return tiers, [np.linalg.norm(t - u[None], axis=1) for t in tiers]
+        um = self.sc.u_max
+        tiers = [np.clip(self._tier(i, x, u), -um, um) for i in range(self.n_tiers)]
+        return tiers, [np.sqrt(np.square(t - u[None]).sum(axis=1)) for t in tiers]
 
     def choose(self, x: np.ndarray, u: np.ndarray, next_state, proposal_rejected: bool = False) -> np.ndarray | None:
         """The filtered control for proposal u: u itself when admissible, else the best
@@ -177,14 +189,15 @@ class SafetyFilter:
         checked one at a time: most interventions end at the small rotations.
         ``proposal_rejected``: the caller already found u (clipped) inadmissible with
         the same exact test, so tier 1 is not checked again."""
-        tiers, keys = self.candidates(x, u)
+        um = self.sc.u_max
         dx = self.point_dist(x[None]) if len(self.rects) else None
-        start = 1 if proposal_rejected else 0
-        for t, k in zip(tiers[start:], keys[start:]):
+        for i in range(1 if proposal_rejected else 0, self.n_tiers):  # built lazily: most end at tier 2
+            t = np.clip(self._tier(i, x, u), -um, um)
             xn = next_state(x, t)
             m = self.admissible(x, xn, dx)
             if m.any():
-                gd = np.linalg.norm(xn - self.sc.goal[None], axis=1)
+                k = np.sqrt(np.square(t - u[None]).sum(axis=1))
+                gd = np.sqrt(np.square(xn - self.sc.goal[None]).sum(axis=1))
                 return t[int(np.argmin(np.where(m, k + 1e-3 * gd, np.inf)))]
         return None
 
