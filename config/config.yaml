@@ -130,4 +130,4 @@ dual:
   repair_steps: 40     # S2 steps per repair
   backoff_steps: 10    # S2 takes over this many steps before S1's best point
   max_repairs: 3       # hand-backs to S1; then S2 drives on while it progresses
-  repair_budget: 1.0   # S2 repairs past this x the expected S2 time: solve from the start
+  repair_budget: 1.0   # S2 repair steps past this x a fresh solve's: solve from the start

@@ -150,6 +150,11 @@ def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
     assert len(s1.calls) >= 2 and s1.calls[1]["history"] is not None and len(s1.calls[1]["history"]) == 20
     assert out.s1_steps > 0 and out.s2_steps <= 12 * out.repairs
     assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
+    # reproducible: a fresh MC on the same query drives the same trajectory
+    ro2, out2 = DualPlanner(Greedy(), CBFPlanner(), handover="interleave", repair_steps=12, backoff_steps=5,
+                            progress_window=24, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
+    np.testing.assert_array_equal(ro2.states, ro.states)
+    assert (out2.repairs, out2.s1_steps, out2.s2_steps) == (out.repairs, out.s1_steps, out.s2_steps)
 
 
 def test_failed_interleave_falls_back_to_s2_from_the_start():
@@ -174,18 +179,18 @@ def test_restart_and_gate_do_not_interleave():
         DualPlanner(Greedy(), CBFPlanner(), handover="sometimes")
 
 
-def test_interleave_gives_up_once_repairs_cost_more_than_a_fresh_solve():
+def test_interleave_gives_up_once_repairs_take_more_steps_than_a_fresh_solve():
     sc = scenario()
     s2 = Recording(CBFPlanner())
     # no hand-back (max_repairs=0): S2 drives on in 12-step windows, which the cap cuts short
     dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
                      name="DMP-CBF")
-    dp.time_model(sc.family).observe(sc.difficulty, 1e-6)  # a fresh S2 solve "takes" 1 µs
+    dp.step_model(sc.family).observe(sc.difficulty, 5.0)  # a fresh S2 solve "takes" 5 steps
     ro, out = dp.plan_with_outcome(sc, 60.0)
     assert out.repairs == 1  # the first window ran; before the second the cap fired
     assert np.allclose(s2.calls[-1]["start"], sc.start) and len(s2.calls) == 2
-    assert "expected S2 time" in out.note and verify(sc, ro.states).success
-    # the same without S2-time data: no cap, the S2 windows carry on to the goal
+    assert "expected of a fresh S2 solve" in out.note and verify(sc, ro.states).success
+    # the same without S2 data: no cap, the S2 windows carry on to the goal
     s2 = Recording(CBFPlanner())
     dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
                      name="DMP-CBF")

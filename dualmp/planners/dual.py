@@ -165,7 +165,7 @@ class DualSettings:
     progress_window: int = 80  # S1 stops when its progress along the route ...
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
-    repair_budget: float = 1.0  # give up interleaving once its S2 time exceeds this x the expected S2 time
+    repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
 
 
 # ---------------------------------------------------------------- planner
@@ -219,9 +219,18 @@ class DualPlanner:
         s2n = getattr(s2, "name", type(s2).__name__)
         self.name = name or f"DMP-{s2n}{'-Warm' if warm else ''}{GATE_SUFFIX if mode == 'gate' else ''}"
         self.time_models: dict[tuple[str, str], S2TimeModel] = {}
+        self.step_models: dict[tuple[str, str], S2TimeModel] = {}
         self.last_outcome: DualOutcome | None = None
 
     # ------------------------------------------------------------ time model
+    def step_model(self, family: str) -> S2TimeModel:
+        """Steps of successful fresh S2 solves by difficulty (the same local-quantile
+        estimate as the time model; caps the interleave's S2 use)."""
+        key = (str(family), str(getattr(self.s2, "name", type(self.s2).__name__)))
+        if key not in self.step_models:
+            self.step_models[key] = S2TimeModel(self.time_neighbours, self.time_quantile)
+        return self.step_models[key]
+
     def time_model(self, family: str) -> S2TimeModel:
         """The running S2-time estimate for (family, this planner's S2)."""
         key = (str(family), str(getattr(self.s2, "name", type(self.s2).__name__)))
@@ -367,6 +376,7 @@ class DualPlanner:
         out.s1_steps, out.s2_steps = 0, ro2.steps
         if ok2:
             model.observe(D, t2 - t1)
+            self.step_model(sc.family).observe(D, float(ro2.steps))
 
         pre = f"{out.note}; " if out.note else ""
         if self.mode == "gate" or c2 >= self.threshold:
@@ -391,15 +401,17 @@ class DualPlanner:
         ``backoff_steps`` before its best point along the route), drives
         ``repair_steps`` steps, and hands back to S1 (resumed with its real
         context window and last control, under the progress monitor); repeated
-        until the goal, a failure, the budget, or S2 time beyond ``repair_budget`` x
-        the expected time of a fresh S2 solve (then solving from the start is
-        the better bet; no cap before the time model has data).  After ``max_repairs`` hand-backs,
+        until the goal, a failure, the budget, or S2 steps beyond ``repair_budget`` x
+        the steps a fresh S2 solve is expected to take at this difficulty (then
+        solving from the start is the better bet; no cap before the step model
+        has data).  Steps, not seconds, so that the decision and hence every
+        non-timing result is the same on any machine and in any rerun.  After ``max_repairs`` hand-backs,
         or when a resumed S1 gets nowhere, S2 keeps driving in windows of
         ``repair_steps`` as long as each window makes route progress.  Returns the
         composite rollout (over the whole query), the S1 time and the S2 time;
         None when the rejected rollout made no progress worth keeping."""
         L = int(getattr(self.s1, "L", 20))
-        est = self.time_model(sc.family).estimate(float(sc.difficulty))  # a fresh S2 solve's expected time
+        est = self.step_model(sc.family).estimate(float(sc.difficulty))  # a fresh S2 solve's expected steps
         xs: list[np.ndarray] = []
         us: list[np.ndarray] = []
         s_at, left = 0.0, int(sc.horizon)
@@ -427,9 +439,9 @@ class DualPlanner:
             if left <= 0 or remaining <= 0:
                 status, err = "timeout", ("horizon exhausted" if left <= 0 else f"budget of {budget_s:g} s exceeded")
                 break
-            if est is not None and s2_t > self.repair_budget * est:
-                status, err = "timeout", (f"S2 repairs took {s2_t:.3g} s > {self.repair_budget:g} x the expected "
-                                          f"S2 time {est:.3g} s: solving from the start instead")
+            if est is not None and out.s2_steps > self.repair_budget * est:
+                status, err = "timeout", (f"S2 repairs took {out.s2_steps} steps > {self.repair_budget:g} x the "
+                                          f"{est:.0f} steps expected of a fresh S2 solve: solving from the start instead")
                 break
             x = np.concatenate(xs)[-1]
             steps = left if self.repair_steps == 0 else min(self.repair_steps, left)
