@@ -199,3 +199,20 @@ def test_interleave_gives_up_once_repairs_take_more_steps_than_a_fresh_solve():
     assert not any(np.allclose(c["start"], sc.start) for c in s2.calls)
     with pytest.raises(ValueError, match="repair_budget"):
         DualPlanner(Greedy(), CBFPlanner(), repair_budget=0)
+
+
+def test_a_crash_inside_the_hand_over_falls_back_to_s2_from_the_start(monkeypatch):
+    import dualmp.planners.dual as dual
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("hand-over bug")
+
+    monkeypatch.setattr(dual, "residual_scenario", broken)
+    sc = scenario()
+    s2 = Recording(CBFPlanner())
+    ro, out = DualPlanner(Greedy(), s2, handover="interleave", progress_window=24,
+                          name="DMP-CBF").plan_with_outcome(sc, 60.0)
+    assert verify(sc, ro.states).success and out.solved_by == "S2"
+    assert "interleave raised RuntimeError: hand-over bug" in out.note
+    assert [np.allclose(c["start"], sc.start) for c in s2.calls] == [True]
+    assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)

@@ -327,7 +327,12 @@ class DualPlanner:
             return self._finish(ro1, None, "S1", ok1, c1, out)
 
         best, best_c, best_sys, best_ok = ro1, c1, "S1", ok1
-        inter = self._interleave(sc, ro1, route, key, budget_s, t0, out) if route is not None else None
+        inter = None
+        if route is not None:
+            try:
+                inter = self._interleave(sc, ro1, route, key, budget_s, t0, out)
+            except Exception as exc:  # a bug in the hand-over must not cost the instance its S2 fallback
+                out.note = f"interleave raised {exc.__class__.__name__}: {exc}"
         if inter is not None:
             comp, _, s2_time = inter
             okc, cc = _score(sc, comp)
@@ -449,6 +454,7 @@ class DualPlanner:
             a = time.perf_counter()
             ro2 = self._call(self.s2, sub, remaining, rejected)
             s2_t += time.perf_counter() - a
+            out.s2_ms = 1e3 * s2_t  # kept current, so an exception below still charges S2 its time
             out.repairs += 1
             out.warm_started = out.warm_started or rejected is not None
             xs.append(ro2.states[1:])
