@@ -103,6 +103,9 @@ s2:
 
 # System-1 neural policy (keys of dualmp.learning.train.DEFAULT_TRAIN_CONFIG).
 s1:
+  # run-time options of the S1 planner (dualmp.planners.neural.NeuralPlanner)
+  planner:
+    capture_radius: 4.0  # (ours) within 4 m of the goal and in clear view of it, steer straight in (0: off, the paper)
   train:
     epochs: 35
     lr: 1.0e-3

@@ -66,6 +66,10 @@ def _settings(cls, values: dict | None, where: str):
     return cls(**values)
 
 
+# NeuralPlanner options settable from config section s1.planner
+S1_PLANNER_KEYS = ("capture_radius", "escape", "progress_window", "progress_distance")
+
+
 def make_planner(name: str, cfg: dict | None = None, model: str | None = None):
     """A planner by its Table-1 name, configured from the `s2` / `s1` config sections."""
     cfg = cfg or {}
@@ -86,7 +90,12 @@ def make_planner(name: str, cfg: dict | None = None, model: str | None = None):
 
         if not model:
             raise ValueError("planner NN needs --model PATH (a trained S1 checkpoint)")
-        return NeuralPlanner(model)
+        opts = dict((cfg.get("s1") or {}).get("planner") or {})
+        bad = sorted(set(opts) - set(S1_PLANNER_KEYS))
+        if bad:
+            raise ValueError(f"config key 's1.planner.{bad[0]}' is not an S1 planner option "
+                             f"(known: {', '.join(S1_PLANNER_KEYS)})")
+        return NeuralPlanner(model, **opts)
     raise ValueError(f"unknown planner {name!r}; expected one of CBF, MPC, NN")
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -192,3 +193,44 @@ def test_stall_rules():
     assert a.status == b.status == "stalled"
     assert "moved less than" in a.error and "no progress" in b.error
     assert b.steps < a.steps and np.allclose(a.controls, 0.0)
+
+
+def test_terminal_capture_steers_straight_in_when_the_goal_is_in_clear_view():
+    """An untrained policy (random Δu) never lands; with capture it does, by the
+    goal-directed control once within the radius, and only with a clear line."""
+    from conftest import box_scenario
+    from dualmp.learning.model import ModelConfig, S1Policy
+    from dualmp.metrics import verify
+    from dualmp.planners.neural import NeuralPlanner
+
+    torch.manual_seed(0)
+    m = S1Policy(ModelConfig())
+    sc = box_scenario((-3, -3, -2, -2))  # the box is off the start-goal line
+    sc.start = np.array([1.5, 1.5])  # 2.1 m from the goal, in clear view
+    off = NeuralPlanner(m).plan(sc)
+    on = NeuralPlanner(m, capture_radius=4.0).plan(sc)
+    assert on.status == "reached" and verify(sc, on.states).success
+    assert on.stats["captured_steps"] == on.steps > 0 and on.stats["net_evals"] == 0
+    assert off.stats["captured_steps"] == 0 and off.stats["net_evals"] > 0
+    # behind the box the line of sight is blocked: the network drives
+    sc2 = box_scenario()  # box (1.8..3.2)² on the diagonal, start (5, 5)
+    sc2.start = np.array([3.6, 3.6])  # 5.1 m out: outside the radius anyway
+    assert NeuralPlanner(m, capture_radius=4.0).plan(sc2).stats["net_evals"] > 0
+    with pytest.raises(ValueError, match="capture_radius"):
+        NeuralPlanner(m, capture_radius=-1.0)
+
+
+def test_s1_planner_options_come_from_config_and_a_bad_key_is_named():
+    from dualmp.solve import make_planner
+
+    m = S1Policy(ModelConfig())
+    from dualmp.learning.train import make_checkpoint, save_checkpoint
+    import tempfile, pathlib
+    with tempfile.TemporaryDirectory() as d:
+        p = pathlib.Path(d) / "m.pt"
+        save_checkpoint(make_checkpoint(m, {}, {}), p)
+        nn = make_planner("NN", {"s1": {"planner": {"capture_radius": 2.5, "escape": False}}}, str(p))
+        assert nn.capture_radius == 2.5 and nn.escape is False
+        assert make_planner("NN", {}, str(p)).capture_radius == 0.0
+        with pytest.raises(ValueError, match="s1.planner.bogus"):
+            make_planner("NN", {"s1": {"planner": {"bogus": 1}}}, str(p))

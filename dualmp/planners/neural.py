@@ -29,6 +29,14 @@ although a full-authority control would escape.  It is reached only when
 tiers 1–6 are all inadmissible, so it changes nothing else (docs/s1.md has
 the effect per family); ``escape=False`` gives the paper's filter.
 
+Terminal capture (ours, ``capture_radius`` > 0, off by default): at a query
+step within ``capture_radius`` of the goal whose straight segment to the goal
+is clear for the disc, the proposal is the drift-compensating goal-directed
+control (recomputed every step, still filtered) instead of the network's. The
+trained policies tend to orbit the goal: within 2 m they spend 11–42 % of
+their steps, and most failures that come that close never land
+(docs/s1.md).
+
 Early stops (besides goal, horizon and budget): "stalled" when the robot moved
 less than 0.15 m in 160 steps (as ``run_closed_loop``) and, only with
 ``progress_window=W`` (off by default, as in the paper), when it did not get
@@ -54,7 +62,8 @@ import torch
 
 from ..geometry import in_bounds, path_clearance, segment_rect_distance
 from ..scenario import Scenario
-from ..learning.features import (compute_features, goal_directed_control, situation_grid, static_dynamics)
+from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_control, situation_grid,
+                                  static_dynamics)
 from ..learning.model import S1Policy
 from ..learning.train import load_checkpoint, model_from_checkpoint
 from .base import LoopSettings, Rollout
@@ -209,7 +218,7 @@ class NeuralPlanner:
 
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
                  settings: LoopSettings | None = None, progress_window: int | None = None,
-                 progress_distance: float = 0.25, escape: bool = True) -> None:
+                 progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0) -> None:
         torch.set_num_threads(1)
         if isinstance(model, S1Policy):
             self.model = model.eval()
@@ -221,6 +230,9 @@ class NeuralPlanner:
         self._net = self.model.frozen_delta_u()
         self.progress_window = int(progress_window) if progress_window else H_NEVER
         self.progress_distance = float(progress_distance)
+        if not capture_radius >= 0:
+            raise ValueError(f"capture_radius must be >= 0, got {capture_radius}")
+        self.capture_radius = float(capture_radius)
 
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
@@ -315,7 +327,10 @@ class NeuralPlanner:
         ux = uy = 0.0
         dx = filt.point_dist(sc.start[None]) if has_rects else None
         status, err = "timeout", f"horizon of {H} steps exhausted"
-        interventions = evals = 0
+        interventions = evals = captured = 0
+        cap2 = self.capture_radius ** 2
+        goal2 = sc.goal[None].astype(float)
+        capturing = False
         st = self.settings
         sw, sd = st.stall_window, st.stall_distance
         pw = self.progress_window
@@ -334,9 +349,18 @@ class NeuralPlanner:
                     if why:
                         status, err = "stalled", why
                         break
-                up = self.propose(prep, hist, u_prev)
-                ux, uy = min(um, max(-um, up[0])), min(um, max(-um, up[1]))
-                evals += 1
+                # (ours) terminal capture: near the goal with a clear line to it, steer
+                # straight in rather than ask the network (which tends to orbit the goal)
+                capturing = (cap2 > 0.0 and (x0 - gx) ** 2 + (x1 - gy) ** 2 <= cap2
+                             and bool(filt.admissible(np.array([x0, x1]), goal2)[0]))
+                if not capturing:
+                    up = self.propose(prep, hist, u_prev)
+                    ux, uy = min(um, max(-um, up[0])), min(um, max(-um, up[1]))
+                    evals += 1
+            if capturing:  # the drift-compensating goal-directed control, fresh every step
+                ux = min(um, max(-um, NOMINAL_GAIN * (gx - x0) - (-c0 * tanh(x0) + c2 * sin(x1) + c3 * x1)))
+                uy = min(um, max(-um, NOMINAL_GAIN * (gy - x1) - (-c1 * tanh(x1) + c4 * sin(x0) + c5 * x0)))
+                captured += 1
             # fast path: the held proposal, scalar dynamics and the Lipschitz bound
             fx = -c0 * tanh(x0) + c2 * sin(x1) + c3 * x1
             fy = -c1 * tanh(x1) + c4 * sin(x0) + c5 * x0
@@ -397,7 +421,7 @@ class NeuralPlanner:
         free = 1.0 - interventions / max(T, 1)
         conf = 0.5 * free + 0.5 * progress
         stats = {"net_evals": evals, "interventions": interventions, "intervention_rate": interventions / max(T, 1),
-                 "progress": progress}
+                 "progress": progress, "captured_steps": captured}
         return Rollout(states, controls, status, self.name, time.perf_counter() - t0, stats, err,
                        source="S1", confidence=conf)
 

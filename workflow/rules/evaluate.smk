@@ -21,6 +21,7 @@ rule evaluate_shard:
         # rerun triggers: the settings this configuration uses
         s2_cfg=canon(config["s2"]),
         dual_cfg=lambda w: canon(config["dual"]) if w.planner.startswith("DMP-") else "",
+        s1_cfg=lambda w: canon(config["s1"].get("planner", {})) if w.planner == "NN" or w.planner.startswith("DMP-") else "",
     log:
         "logs/eval/{family}/{planner}/shard_{shard}.log",
     benchmark:

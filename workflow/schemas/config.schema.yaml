@@ -178,6 +178,15 @@ properties:
     additionalProperties: false
     required: [train]
     properties:
+      planner:
+        type: object
+        additionalProperties: false
+        description: "run-time options of dualmp.planners.neural.NeuralPlanner"
+        properties:
+          capture_radius: {type: number, minimum: 0}
+          escape: {type: boolean}
+          progress_window: {type: [integer, "null"], minimum: 1}
+          progress_distance: {type: number, minimum: 0}
       train:
         type: object
         description: "options of dualmp.learning.train.DEFAULT_TRAIN_CONFIG (epochs, lr, weights, ...)"
