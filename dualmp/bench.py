@@ -151,23 +151,35 @@ def _training_seconds(log_csv: Path) -> float:
 
 
 def run_s1(args, cfg: dict, log=print) -> None:
-    """NN alone (each teacher's base model) on the first N eval instances per family."""
+    """NN alone (each teacher's base model) on the first N instances per family of
+    a split (eval by default), for each terminal-capture radius asked for (the
+    config's when none is)."""
     t0 = time.perf_counter()
     fams = args.families or list(cfg["families"])
+    split = getattr(args, "split", None) or "eval"
+    radii = getattr(args, "capture_radii", None)
     rows = []
     for fam in fams:
-        scs = read_instances(Path(args.instances_dir) / fam / "eval.parquet")[: args.n]
+        scs = read_instances(Path(args.instances_dir) / fam / f"{split}.parquet")[: args.n]
         for teacher in ("cbf", "mpc"):
             mdir = Path(args.models_dir) / fam / teacher
-            planner = make_planner("NN", cfg, str(mdir / "base.pt"))
             train_s = _training_seconds(mdir / "base_training.csv")
             demos = pd.read_parquet(Path(args.demos_dir) / fam / f"{teacher}.parquet", columns=["instance_id"])
-            r = _bench_rows(planner, scs, fam, f"NN-{teacher}", args.timeout, train_s=train_s,
-                            demo_rows=len(demos), demo_trajectories=demos["instance_id"].nunique())
-            rows += r
-            d = pd.DataFrame(r)
-            log(f"{fam} NN-{teacher}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.1f} ms, "
-                f"trained in {train_s:.0f} s")
+            for radius in (radii or [None]):
+                c = cfg
+                label = f"NN-{teacher}"
+                if radius is not None:
+                    s1 = dict(cfg.get("s1", {}))
+                    s1["planner"] = {**(s1.get("planner") or {}), "capture_radius": float(radius)}
+                    c = {**cfg, "s1": s1}
+                    label += f" capture {radius:g} m"
+                planner = make_planner("NN", c, str(mdir / "base.pt"))
+                r = _bench_rows(planner, scs, fam, label, args.timeout, train_s=train_s,
+                                demo_rows=len(demos), demo_trajectories=demos["instance_id"].nunique())
+                rows += r
+                d = pd.DataFrame(r)
+                log(f"{fam} {label}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.1f} ms, "
+                    f"trained in {train_s:.0f} s")
     df = pd.DataFrame(rows)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -179,7 +191,7 @@ def run_s1(args, cfg: dict, log=print) -> None:
     lines = [
         "# System-1 benchmark (`dualmp bench s1`)", "",
         f"NN alone (the base model of each teacher, `data/models/{{family}}/{{teacher}}/base.pt`) on the first "
-        f"{args.n} eval instances per family, one thread, {platform.machine()}, Python {platform.python_version()}. "
+        f"{args.n} **{split}** instances per family, one thread, {platform.machine()}, Python {platform.python_version()}. "
         f"Wall time {(time.perf_counter() - t0) / 60:.1f} min. Success is the strict check. Training time is the "
         "sum of the per-epoch times in the model's training log (one thread; data preparation excluded).", "",
         "Targets (issue): NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
@@ -223,7 +235,7 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     fams = args.families or list(cfg["families"])
     rows = []
     for fam in fams:
-        scs = read_instances(Path(args.instances_dir) / fam / f"{args.split}.parquet")[: args.n]
+        scs = read_instances(Path(args.instances_dir) / fam / f"{args.split or 'probe'}.parquet")[: args.n]
         paths = {t: str(Path(args.models_dir) / fam / t / "base.pt") for t in ("cbf", "mpc")}
         planners = {"MPC": make_configuration("MPC", cfg, paths)}
         for v in variants:
@@ -260,7 +272,7 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     lines = [
         f"# MC hand-over benchmark (`dualmp bench handover`)", "",
         f"{args.arm} under each `dual` override beside MPC alone, on the first {args.n} instances of the "
-        f"**{args.split}** split per family; each instance is planned by every variant before the next one, "
+        f"**{args.split or 'probe'}** split per family; each instance is planned by every variant before the next one, "
         f"one thread, {platform.machine()}, Python {platform.python_version()}. Wall time "
         f"{(time.perf_counter() - t0) / 60:.1f} min. Ratio = mean runtime / MPC mean runtime on the same "
         "instances; macro ratio = the ratio of the family-averaged means (Table 2's averaging).", "",

@@ -280,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
-    s.add_argument("--split", default="probe", help="handover: the split to tune on")
+    s.add_argument("--split", help="s1: the split (default eval); handover: the split to tune on (default probe)")
+    s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
     s.add_argument("--timeout", type=float, default=60.0)
     s.add_argument("--models-dir", default="data/models", help="s1: base models")
