@@ -128,7 +128,8 @@ dual:
   # to S1 (docs/dual.md); "restart" is the paper's S2-from-scratch.  Tuned on the
   # probe split (docs/results.md).
   handover: interleave
-  progress_window: 80  # steps without progress_gain (m) of progress stop S1
+  monitor_first: false # S1's first attempt runs as in the paper; resumed S1 pieces are monitored
+  progress_window: 80  # steps without progress_gain (m) of progress stop a resumed S1
   progress_gain: 0.3
   repair_steps: 40     # S2 steps per repair
   backoff_steps: 10    # S2 takes over this many steps before S1's best point

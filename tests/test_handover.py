@@ -135,7 +135,7 @@ def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
     sc = scenario()
     s1, s2 = Greedy(), Recording(CBFPlanner())
     dp = DualPlanner(s1, s2, handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
-                     name="DMP-CBF")
+                     monitor_first=True, name="DMP-CBF")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     v = verify(sc, ro.states)
     assert v.success and out.solved_by == "S2" and out.escalated and out.handover == "interleave"
@@ -152,7 +152,7 @@ def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
     assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
     # reproducible: a fresh MC on the same query drives the same trajectory
     ro2, out2 = DualPlanner(Greedy(), CBFPlanner(), handover="interleave", repair_steps=12, backoff_steps=5,
-                            progress_window=24, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
+                            progress_window=24, monitor_first=True, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
     np.testing.assert_array_equal(ro2.states, ro.states)
     assert (out2.repairs, out2.s1_steps, out2.s2_steps) == (out.repairs, out.s1_steps, out.s2_steps)
 
@@ -216,3 +216,13 @@ def test_a_crash_inside_the_hand_over_falls_back_to_s2_from_the_start(monkeypatc
     assert "interleave raised RuntimeError: hand-over bug" in out.note
     assert [np.allclose(c["start"], sc.start) for c in s2.calls] == [True]
     assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
+
+
+def test_by_default_s1s_first_attempt_runs_unmonitored_and_resumed_pieces_are_monitored():
+    sc = scenario()
+    s1, s2 = Greedy(), Recording(CBFPlanner())
+    ro, out = DualPlanner(s1, s2, handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
+                          name="DMP-CBF").plan_with_outcome(sc, 60.0)
+    assert verify(sc, ro.states).success and out.repairs >= 1
+    assert not s1.calls[0]["monitor"] and out.s1_status == "timeout"  # the paper's S1 proposal, to its horizon
+    assert all(c["monitor"] for c in s1.calls[1:]) and len(s1.calls) >= 2

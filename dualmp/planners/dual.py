@@ -164,6 +164,7 @@ class DualSettings:
     backoff_steps: int = 10  # S2 takes over this many steps before S1's best point
     progress_window: int = 80  # S1 stops when its progress along the route ...
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
+    monitor_first: bool = False  # also monitor S1's first attempt (False: it runs as in the paper)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
 
@@ -192,7 +193,7 @@ class DualPlanner:
                  name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
-                 max_repairs: int = 3, repair_budget: float = 1.0) -> None:
+                 max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -203,6 +204,7 @@ class DualPlanner:
         self.repair_steps, self.backoff_steps = int(repair_steps), int(backoff_steps)
         self.progress_window, self.progress_gain = int(progress_window), float(progress_gain)
         self.max_repairs = int(max_repairs)
+        self.monitor_first = bool(monitor_first)
         if not repair_budget > 0:
             raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
         self.repair_budget = float(repair_budget)
@@ -312,7 +314,7 @@ class DualPlanner:
         route = monitor = None
         if self.handover == "interleave":
             route, key = self._route(sc)
-            if route is not None:
+            if route is not None and self.monitor_first:
                 monitor = RouteMonitor(RouteProgress(route.points), self.progress_window, self.progress_gain)
         ro1 = self._call_s1(sc, budget_s, monitor)
         ok1, c1 = _score(sc, ro1)

@@ -222,3 +222,4 @@ properties:
       progress_gain: {type: number, minimum: 0}
       max_repairs: {type: integer, minimum: 0}
       repair_budget: {type: number, exclusiveMinimum: 0}
+      monitor_first: {type: boolean}
