@@ -209,7 +209,7 @@ class DualPlanner:
             raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
         self.repair_budget = float(repair_budget)
         if self.handover == "interleave":
-            RouteMonitor(RouteProgress(np.zeros((2, 2))), self.progress_window, self.progress_gain)  # validates
+            RouteMonitor.validate(self.progress_window, self.progress_gain)
         if not 0.0 < threshold <= 1.0:
             raise ValueError(f"threshold must be in (0, 1], got {threshold}")
         if budget_factor <= 0:
@@ -258,13 +258,14 @@ class DualPlanner:
         return self.plan_with_outcome(scenario, budget_s)[0]
 
     @staticmethod
-    def _call(planner: Any, sc: Scenario, budget_s: float, warm_start: np.ndarray | None) -> Rollout:
-        """One system's plan(); an exception (a solver bug, or the batch layer's hard
-        timeout firing inside it) becomes an error rollout, so the other system's
-        proposal is not lost."""
+    def _call(planner: Any, sc: Scenario, budget_s: float, warm_start: np.ndarray | None,
+              run: Any = None) -> Rollout:
+        """One system's plan() (or ``run()`` in its place); an exception (a solver bug,
+        or the batch layer's hard timeout firing inside it) becomes an error rollout,
+        so the other system's proposal is not lost."""
         t0 = time.perf_counter()
         try:
-            ro = planner.plan(sc, budget_s=budget_s, warm_start=warm_start)
+            ro = run() if run is not None else planner.plan(sc, budget_s=budget_s, warm_start=warm_start)
             if not isinstance(ro, Rollout):
                 raise TypeError(f"planner returned {type(ro).__name__}, not a Rollout")
             return ro
@@ -296,15 +297,8 @@ class DualPlanner:
         roll = getattr(self.s1, "rollout", None)
         if monitor is None or not callable(roll):
             return self._call(self.s1, sc, budget_s, None)
-        t0 = time.perf_counter()
-        try:
-            ro = roll(sc, budget_s, history=history, u_prev=u_prev, monitor=monitor)
-            if not isinstance(ro, Rollout):
-                raise TypeError(f"planner returned {type(ro).__name__}, not a Rollout")
-            return ro
-        except Exception as exc:
-            return Rollout(sc.start[None], np.zeros((0, 2)), "error", getattr(self.s1, "name", "S1"),
-                           time.perf_counter() - t0, {}, f"{exc.__class__.__name__}: {exc}", confidence=0.0)
+        return self._call(self.s1, sc, budget_s, None,
+                          run=lambda: roll(sc, budget_s, history=history, u_prev=u_prev, monitor=monitor))
 
     def plan_with_outcome(self, sc: Scenario, budget_s: float = 60.0) -> tuple[Rollout, DualOutcome]:
         """The MC (or gate) run on one instance: the returned rollout and what happened."""
@@ -418,6 +412,7 @@ class DualPlanner:
         composite rollout (over the whole query), the S1 time and the S2 time;
         None when the rejected rollout made no progress worth keeping."""
         L = int(getattr(self.s1, "L", 20))
+        track = RouteProgress(route.points)
         est = self.step_model(sc.family).estimate(float(sc.difficulty))  # a fresh S2 solve's expected steps
         xs: list[np.ndarray] = []
         us: list[np.ndarray] = []
@@ -430,7 +425,7 @@ class DualPlanner:
             rejected = None
             if cut_states is not None:  # cut the S1 piece where S2 takes over
                 kv = verified_prefix(sc, cut_states)
-                prog = RouteProgress(route.points, s_at).along(cut_states[: kv + 1])
+                prog = track.at(s_at).along(cut_states[: kv + 1])
                 k = handover_index(prog, kv, self.backoff_steps)
                 gained = float(prog[k] - s_at)
                 if not xs and gained < self.progress_gain:
@@ -452,7 +447,7 @@ class DualPlanner:
                 break
             x = np.concatenate(xs)[-1]
             steps = left if self.repair_steps == 0 else min(self.repair_steps, left)
-            sub = residual_scenario(sc, x, steps, RouteProgress(route.points, s_at), s_at, route, key)
+            sub = residual_scenario(sc, x, steps, track, s_at, route, key)
             a = time.perf_counter()
             ro2 = self._call(self.s2, sub, remaining, rejected)
             s2_t += time.perf_counter() - a
@@ -469,7 +464,7 @@ class DualPlanner:
             if ro2.status != "timeout" or ro2.steps < steps:
                 status, err = ro2.status, f"S2 window {out.repairs}: {ro2.error}"
                 break
-            s_new = float(RouteProgress(route.points, s_at).along(ro2.states)[-1])
+            s_new = float(track.at(s_at).along(ro2.states)[-1])
             if s2_only:
                 if s_new - s_at < self.progress_gain:
                     status, err = "stalled", f"S2 window {out.repairs} made no route progress"
@@ -480,7 +475,7 @@ class DualPlanner:
             # S1 resumes where S2 stopped
             path = np.concatenate(xs)
             remaining = budget_s - (time.perf_counter() - t0)
-            mon = RouteMonitor(RouteProgress(route.points, s_at), self.progress_window, self.progress_gain)
+            mon = RouteMonitor(track.at(s_at), self.progress_window, self.progress_gain)
             sub = residual_scenario(sc, path[-1], left)
             a = time.perf_counter()
             r1 = self._call_s1(sub, remaining, mon, history=path[-L:], u_prev=np.concatenate(us)[-1])

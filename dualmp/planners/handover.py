@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from ..geometry import in_bounds, path_clearance, segment_rect_distance
+from ..geometry import in_bounds, segment_rect_distance
+from ..metrics import verify
 from ..routing import Route, arc_lengths, point_at
 from ..scenario import Scenario
 
@@ -60,6 +61,12 @@ class RouteProgress:
         self.cum = arc_lengths(self.points)
         self.s = float(s0)
 
+    def at(self, s0: float) -> "RouteProgress":
+        """A fresh tracker on the same route from arc length s0 (the arrays are shared)."""
+        t = RouteProgress.__new__(RouteProgress)
+        t.points, t.cum, t.s = self.points, self.cum, float(s0)
+        return t
+
     @property
     def length(self) -> float:
         return float(self.cum[-1])
@@ -92,8 +99,7 @@ class RouteMonitor:
 
     def __init__(self, progress: RouteProgress, window: int = 40, gain: float = 0.3,
                  goal: np.ndarray | None = None) -> None:
-        if window < 1 or gain < 0:
-            raise ValueError(f"progress window must be >= 1 step and gain >= 0 m, got {window}, {gain}")
+        self.validate(window, gain)
         self.progress, self.window, self.gain = progress, int(window), float(gain)
         self.goal = np.asarray(progress.points[-1] if goal is None else goal, dtype=float)
         self.best = progress.s
@@ -101,6 +107,11 @@ class RouteMonitor:
         self._t: list[int] = [0]
         self._best: list[float] = [self.best]
         self._best_d: list[float] = [self.best_d]
+
+    @staticmethod
+    def validate(window: int, gain: float) -> None:
+        if window < 1 or gain < 0:
+            raise ValueError(f"progress window must be >= 1 step and gain >= 0 m, got {window}, {gain}")
 
     def __call__(self, T: int, x) -> str:
         self.best = max(self.best, self.progress.update(x))
@@ -120,18 +131,10 @@ class RouteMonitor:
 
 def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
     """Index of the last state up to which every segment keeps the disc clear
-    and inside the workspace (the strict verifier's test, segment by segment)."""
+    and inside the workspace: the strict verifier's first failing segment."""
     s = np.asarray(states, dtype=float).reshape(-1, 2)
-    if len(s) < 2:
-        return 0
-    finite = np.isfinite(s).all(axis=1)
-    if not finite.all():
-        s = s[: int(np.argmin(finite))]
-        if len(s) < 2:
-            return 0
-    clear = path_clearance(s, sc.obstacles) if len(sc.obstacles) else np.full(len(s) - 1, np.inf)
-    bad = np.flatnonzero((clear < sc.body_radius) | ~in_bounds(s, sc.bounds)[1:])
-    return int(bad[0]) if len(bad) else len(s) - 1
+    first = verify(sc, s).first_collision
+    return first if first >= 0 else len(s) - 1
 
 
 def handover_index(progress_along: np.ndarray, last_ok: int, backoff: int, tol: float = 0.05) -> int:
