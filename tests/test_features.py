@@ -9,8 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dualmp.dynamics import drift_np
-from dualmp.learning.features import (CONTEXT_LEN, DYN_DIM, GRID_N, compute_features, history_windows,
-                                      nominal_rollout, situation_grid, static_dynamics)
+from dualmp.learning.features import (CONTEXT_LEN, DYN_DIM, GRID_N, HEADING_EPS, compute_features,
+                                      history_windows, nominal_rollout, situation_grid, static_dynamics,
+                                      window_features_into)
 from dualmp.learning.train import _precompute_features, prepare_demos
 from dualmp.learning.demos import demos_frame
 from dualmp.learning.model import ModelConfig, S1Policy
@@ -148,3 +149,32 @@ def test_training_and_run_time_features_are_equal():
         np.testing.assert_allclose(d.dyn[r].numpy(), f.dyn[0], atol=2e-5)
         np.testing.assert_allclose(d.goal_local[r].numpy(), f.goal[0], atol=2e-5)
     np.testing.assert_array_equal(d.sit[0].numpy(), situation_grid(sc))
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 1_000_000))
+def test_run_time_window_features_equal_compute_features(seed):
+    """window_features_into writes exactly the float32 casts of compute_features's
+    outputs (and returns its heading), including the heading's fallbacks: no
+    displacement, a displacement at the threshold, the robot on the goal."""
+    rng = np.random.default_rng(seed)
+    hist = np.cumsum(rng.normal(0, rng.choice([1e-4, 1e-3, 0.05, 0.3]), (CONTEXT_LEN, 2)), 0) + rng.uniform(-30, 30, 2)
+    case = seed % 4
+    if case == 1:
+        hist[-1] = hist[-2]
+    elif case == 2:
+        hist[-1] = hist[-2] + HEADING_EPS * np.array([1.0, 0.0])
+    goal = hist[-1].copy() if case == 3 and seed % 8 == 3 else rng.uniform(-30, 30, 2)
+    if case == 3:
+        hist[-1] = hist[-2]
+    coef = rng.normal(0, 1, 6)
+    static = rng.normal(0, 1, 9).astype(np.float32).astype(float)
+    f = compute_features(hist[None], goal[None], coef[None], static[None])
+    ctx = np.zeros((1, CONTEXT_LEN, 2), np.float32)
+    dyn = np.zeros((1, DYN_DIM), np.float32)
+    g = np.zeros((1, 2), np.float32)
+    c, s = window_features_into(hist, goal, coef, static, ctx, dyn, g)
+    np.testing.assert_array_equal(ctx, f.ctx.astype(np.float32))
+    np.testing.assert_array_equal(dyn, f.dyn.astype(np.float32))
+    np.testing.assert_array_equal(g, f.goal.astype(np.float32))
+    assert (c, s) == (f.heading[0, 0], f.heading[0, 1])

@@ -234,3 +234,35 @@ def test_s1_planner_options_come_from_config_and_a_bad_key_is_named():
         assert make_planner("NN", {}, str(p)).capture_radius == 0.0
         with pytest.raises(ValueError, match="s1.planner.bogus"):
             make_planner("NN", {"s1": {"planner": {"bogus": 1}}}, str(p))
+
+
+@settings(max_examples=400, deadline=None)
+@given(seed=st.integers(0, 1_000_000))
+def test_segment_pre_tests_do_not_change_the_answer(seed):
+    """segment_hits' cheap pre-tests answer exactly as the full test, also for end
+    points placed within a few margins of the pre-tests' thresholds; point_dist_list
+    equals point_dist bit for bit."""
+    from dualmp.planners.neural import REJECT_MARGIN, _segment_hits_full, segment_hits
+
+    rng = np.random.default_rng(seed)
+    c, h = rng.uniform(-20, 20, 2), rng.uniform(0.05, 3.0, 2)
+    rect = (c[0] - h[0], c[1] - h[1], c[0] + h[0], c[1] + h[1])
+    r = 0.25 + 1e-9
+    edges_x = [rect[0] - r, rect[0], rect[2], rect[2] + r, rect[0] - r + 2 * REJECT_MARGIN]
+    edges_y = [rect[1] - r, rect[1], rect[3], rect[3] + r, rect[3] + r - 2 * REJECT_MARGIN]
+    for _ in range(50):
+        a = c + rng.normal(0, 2.0, 2)
+        b = a + rng.normal(0, 0.2, 2)
+        if rng.random() < 0.5:  # snap end points near a pre-test threshold
+            b[0] = rng.choice(edges_x) + rng.choice([-1, 1]) * REJECT_MARGIN * rng.choice([0.0, 0.5, 1.0, 1.5, 1e-6])
+        if rng.random() < 0.5:
+            b[1] = rng.choice(edges_y) + rng.choice([-1, 1]) * REJECT_MARGIN * rng.choice([0.0, 0.5, 1.0, 1.5, 1e-6])
+        if rng.random() < 0.2:
+            a = b - rng.normal(0, 1e-8, 2)
+        args = (float(a[0]), float(a[1]), float(b[0]), float(b[1]), rect, r)
+        assert segment_hits(*args) == _segment_hits_full(*args)
+
+    sc, x = _random_scene(seed)
+    f = SafetyFilter(sc)
+    p = x + rng.normal(0, 1.0, 2)
+    assert f.point_dist_list(float(p[0]), float(p[1])) == f.point_dist(p[None])[0].tolist()

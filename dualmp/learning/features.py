@@ -18,7 +18,8 @@
 ``compute_features`` is the one definition used for training (batched over
 demonstration rows), for the differentiable rollout loss (on torch tensors
 with gradients) and at run time (batch of one), so the three cannot drift
-apart.  The heading is the direction of the last displacement; when the
+apart; ``window_features_into`` is its run-time specialisation for one window
+(tested bit-identical to it).  The heading is the direction of the last displacement; when the
 robot has (almost) not moved it is the direction to the goal, and +x when the
 robot sits on the goal.
 """
@@ -104,6 +105,44 @@ def compute_features(hist, goal, coef, static) -> Features:
     loc = to_local(xp.concatenate([hist - x[:, None, :], drift[:, None, :], (goal - x)[:, None, :]], 1), h)
     dyn = xp.concatenate([loc[:, L], static, h], -1)
     return Features(loc[:, :L], dyn, loc[:, L + 1], h)
+
+
+def window_features_into(hist: np.ndarray, goal: np.ndarray, coef: np.ndarray, static: np.ndarray,
+                         ctx: np.ndarray, dyn: np.ndarray, goal_out: np.ndarray) -> tuple[float, float]:
+    """Run-time ``compute_features`` for one numpy window: writes the float32 casts of
+    ``compute_features(hist[None], goal[None], coef[None], static[None])``'s ctx, dyn and
+    goal into ctx (1, L, 2), dyn (1, 13), goal_out (1, 2) and returns the heading.
+
+    ~8 µs instead of ~60 µs (the general code makes ~40 numpy calls on (1, ·) arrays).
+    Bit-identical (tests/test_features.py): the same float64 operations in the same
+    order, scalar where the general code works on single values (IEEE maths is the
+    same), and ``np.tanh``/``np.sin`` for the drift (numpy's SIMD tanh differs from
+    ``math.tanh`` in the last bit)."""
+    L = hist.shape[0]
+    x0, x1 = float(hist[L - 1, 0]), float(hist[L - 1, 1])
+    d0, d1 = x0 - float(hist[L - 2, 0]), x1 - float(hist[L - 2, 1])
+    t0, t1 = float(goal[0]) - x0, float(goal[1]) - x1
+    nd = math.sqrt(d0 * d0 + d1 * d1)
+    if nd > HEADING_EPS:  # heading_of: where(nd > eps, disp / clip(nd, eps), h_goal)
+        c, s = d0 / nd, d1 / nd
+    else:
+        ng = math.sqrt(t0 * t0 + t1 * t1)
+        c, s = (t0 / ng, t1 / ng) if ng > 1e-9 else (1.0, 0.0)
+    k = [float(v) for v in coef]
+    rel = np.empty((L + 2, 2))
+    np.subtract(hist, hist[L - 1], out=rel[:L])
+    rel[L] = (-k[0] * np.tanh(x0) + k[2] * np.sin(x1) + k[3] * x1,  # dynamics._field
+              -k[1] * np.tanh(x1) + k[4] * np.sin(x0) + k[5] * x0)
+    rel[L + 1] = (t0, t1)
+    # to_local: (c v0 + s v1, -s v0 + c v1) as two products and one sum per entry
+    prod = rel[:, :, None] * np.array([[c, -s], [s, c]])
+    loc = prod[:, 0] + prod[:, 1]
+    ctx[0] = loc[:L]
+    dyn[0, :2] = loc[L]
+    dyn[0, 2:-2] = static
+    dyn[0, -2:] = (c, s)
+    goal_out[0] = loc[L + 1]
+    return c, s
 
 
 def static_dynamics(scenario: Scenario) -> np.ndarray:

@@ -21,7 +21,7 @@ test runs on the near ones) and its end state lies in the workspace.  The
 first non-empty tier wins; within it the candidate closest to the proposal,
 ties broken by the distance to the goal after the step.  When no candidate is
 admissible the rollout stops ("infeasible").  The whole rollout is verified
-again at the end with ``geometry.path_clearance`` (every segment, exact).
+again at the end with ``geometry.segments_clear_of_rects`` (every segment, exact).
 
 Tier 7 is our addition: the paper's tiers rotate and scale the *proposal*, so
 a slow proposal near a wall under strong drift leaves no admissible candidate
@@ -60,15 +60,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..geometry import in_bounds, path_clearance, segment_rect_distance
+from ..geometry import in_bounds, segments_clear_of_rects
 from ..scenario import Scenario
 from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_control, situation_grid,
-                                  static_dynamics)
+                                  static_dynamics, window_features_into)
 from ..learning.model import S1Policy
 from ..learning.train import load_checkpoint, model_from_checkpoint
 from .base import LoopSettings, Rollout
 
 CLEARANCE_EPS = 1e-9
+REJECT_MARGIN = 1e-7  # m: segment_hits' box pre-test; ≫ the test's rounding errors (~1e-14 m)
 H_NEVER = 10**9  # a window longer than any horizon: the rule is off
 _TOKENS = itertools.count()
 
@@ -79,7 +80,29 @@ def segment_hits(ax: float, ay: float, bx: float, by: float, rect, r: float) -> 
     The segment comes within r of the box exactly when it meets the box grown by r
     (the union of the box widened in x, the box heightened in y and four corner
     discs); the closed sets make the test conservative at distance exactly r.
+
+    Two pre-tests give the same answer as the full test, cheaper (the float operations
+    below are accurate to a few ulps, ~1e-14 m at workspace scale, ≪ REJECT_MARGIN):
+    end points both more than r + REJECT_MARGIN beyond one side of the box: False
+    (a Liang–Barsky bound leaves t0 > t1, every corner's closest point stays > r away);
+    end point b more than REJECT_MARGIN inside the widened or the heightened box: True
+    (t = 1 satisfies every Liang–Barsky bound with room, so t0 <= t1).  Most calls
+    (the filter's rotated candidates that run into a wall) end here.
     """
+    x1, y1, x2, y2 = rect
+    m = r + REJECT_MARGIN
+    if ((ax < x1 - m and bx < x1 - m) or (ax > x2 + m and bx > x2 + m)
+            or (ay < y1 - m and by < y1 - m) or (ay > y2 + m and by > y2 + m)):
+        return False
+    m, e = r - REJECT_MARGIN, REJECT_MARGIN
+    if ((x1 - m < bx < x2 + m and y1 + e < by < y2 - e)
+            or (x1 + e < bx < x2 - e and y1 - m < by < y2 + m)):
+        return True
+    return _segment_hits_full(ax, ay, bx, by, rect, r)
+
+
+def _segment_hits_full(ax: float, ay: float, bx: float, by: float, rect, r: float) -> bool:
+    """``segment_hits`` without its pre-tests (Liang–Barsky on the two grown boxes, then the corner discs)."""
     x1, y1, x2, y2 = rect
     dx, dy = bx - ax, by - ay
     for lo_x, lo_y, hi_x, hi_y in ((x1 - r, y1, x2 + r, y2), (x1, y1 - r, x2, y2 + r)):
@@ -127,6 +150,8 @@ class SafetyFilter:
         self.h = 0.5 * (r[:, 2:] - r[:, :2])
         self.need = scenario.body_radius + CLEARANCE_EPS
         self.rect_list = [tuple(float(v) for v in q) for q in r]
+        self.ch_list = [tuple(float(v) for v in q) for q in np.concatenate([self.c, self.h], 1)]
+        self.bounds = tuple(float(v) for v in scenario.bounds)
         self.coef = scenario.coef
         small, large = _tier_angles()
         def rot(angles: list[float]) -> np.ndarray:
@@ -143,27 +168,43 @@ class SafetyFilter:
         q = np.abs(p[:, None, :] - self.c[None]) - self.h[None]
         return np.sqrt(np.square(np.maximum(q, 0.0)).sum(-1))
 
+    def point_dist_list(self, px: float, py: float) -> list[float]:
+        """``point_dist`` of one point as a list (scalar maths, the same IEEE operations:
+        bit-identical, and 2–6× faster than numpy for the benchmark's ≤ 20 rectangles)."""
+        sqrt = math.sqrt
+        out = []
+        for cx, cy, hx, hy in self.ch_list:
+            qx, qy = abs(px - cx) - hx, abs(py - cy) - hy
+            qx, qy = (qx if qx > 0.0 else 0.0), (qy if qy > 0.0 else 0.0)
+            out.append(sqrt(qx * qx + qy * qy))
+        return out
+
     def admissible(self, x: np.ndarray, xn: np.ndarray, dx: np.ndarray | None = None) -> np.ndarray:
         """(K,) boolean for segments x → xn[k]; dx = point_dist(x[None]) if known."""
-        ok = in_bounds(xn, self.sc.bounds)
+        xmin, xmax, ymin, ymax = self.bounds  # geometry.in_bounds, inlined
+        px, py = xn[:, 0], xn[:, 1]
+        ok = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
         if len(self.rects) == 0:
             return ok
         da = self.point_dist(x[None]) if dx is None else dx
         db = self.point_dist(xn)
-        L = np.linalg.norm(xn - x[None], axis=1)
+        dv = xn - x[None]
+        L = np.sqrt(np.square(dv).sum(axis=1))  # = np.linalg.norm(dv, axis=1), without its dispatch
         # 1-Lipschitz bound: dist(segment, R) >= (d(a) + d(b) - L) / 2
         close = ((da + db - L[:, None]) * 0.5 < self.need) & ok[:, None]  # (K, M): pairs needing the exact test
         ks, ms = np.nonzero(close)
-        if len(ks) <= 16:  # a few pairs: scalar tests
-            need = self.need
+        if len(ks) <= 16:  # a few pairs: scalar tests (on lists: numpy item access is slow)
+            need, rects, okl, xl = self.need, self.rect_list, ok.tolist(), xn.tolist()
+            ax, ay = float(x[0]), float(x[1])
             for k, m in zip(ks.tolist(), ms.tolist()):
-                if ok[k] and segment_hits(x[0], x[1], xn[k, 0], xn[k, 1], self.rect_list[m], need):
-                    ok[k] = False
+                if okl[k] and segment_hits(ax, ay, xl[k][0], xl[k][1], rects[m], need):
+                    okl[k] = False
+            ok = np.array(okl)
         else:
             k = np.flatnonzero(close.any(axis=1))
             cols = np.flatnonzero(close[k].any(axis=0))
-            d = segment_rect_distance(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols]).min(axis=1)
-            ok[k] = d >= self.need
+            # = segment_rect_distance(...).min(axis=1) >= need, exactly (geometry's far-pair pruning)
+            ok[k] = segments_clear_of_rects(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols], self.need)
         return ok
 
     def _tier(self, i: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -192,22 +233,29 @@ class SafetyFilter:
         tiers = [np.clip(self._tier(i, x, u), -um, um) for i in range(self.n_tiers)]
         return tiers, [np.sqrt(np.square(t - u[None]).sum(axis=1)) for t in tiers]
 
-    def choose(self, x: np.ndarray, u: np.ndarray, next_state, proposal_rejected: bool = False) -> np.ndarray | None:
+    def choose(self, x: np.ndarray, u: np.ndarray, next_state, proposal_rejected: bool = False,
+               dx: np.ndarray | None = None) -> np.ndarray | None:
         """The filtered control for proposal u: u itself when admissible, else the best
         of the first non-empty tier (None when no candidate is admissible).  Tiers are
         checked one at a time: most interventions end at the small rotations.
         ``proposal_rejected``: the caller already found u (clipped) inadmissible with
-        the same exact test, so tier 1 is not checked again."""
+        the same exact test, so tier 1 is not checked again; ``dx``: point_dist(x[None])
+        when the caller has it.  The key k + 1e-3·gd is computed on the admissible
+        candidates only (argmin keeps the first minimum, so the choice is the same)."""
         um = self.sc.u_max
-        dx = self.point_dist(x[None]) if len(self.rects) else None
+        if dx is None and len(self.rects):
+            dx = self.point_dist(x[None])
         for i in range(1 if proposal_rejected else 0, self.n_tiers):  # built lazily: most end at tier 2
             t = np.clip(self._tier(i, x, u), -um, um)
             xn = next_state(x, t)
-            m = self.admissible(x, xn, dx)
-            if m.any():
-                k = np.sqrt(np.square(t - u[None]).sum(axis=1))
-                gd = np.sqrt(np.square(xn - self.sc.goal[None]).sum(axis=1))
-                return t[int(np.argmin(np.where(m, k + 1e-3 * gd, np.inf)))]
+            idx = np.flatnonzero(self.admissible(x, xn, dx))
+            if len(idx) == 1:
+                return t[idx[0]]
+            if len(idx):
+                ta, xa = t[idx], xn[idx]
+                k = np.sqrt(np.square(ta - u[None]).sum(axis=1))
+                gd = np.sqrt(np.square(xa - self.sc.goal[None]).sum(axis=1))
+                return ta[int(np.argmin(k + 1e-3 * gd))]
         return None
 
 
@@ -261,17 +309,25 @@ class NeuralPlanner:
 
     def propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The network's control for the window hist (L, 2): u_prev + Δu (world frame)."""
-        f = compute_features(hist[None], prep["goal"], prep["coef"], prep["static"])
-        if self.trace is not None:
+        return np.array(self._propose(prep, hist, u_prev))
+
+    def _propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> tuple[float, float]:
+        """``propose`` as two floats.  The features are written straight into fixed float32
+        buffers that the torch tensors share, by ``window_features_into`` (bit-identical
+        to ``compute_features``, ~7× faster); with ``trace`` on, by ``compute_features``."""
+        if self.trace is None:
+            c, s = window_features_into(hist, prep["goal"][0], prep["coef"][0], prep["static"][0],
+                                        self._np_ctx, self._np_dyn, self._np_goal)
+        else:
+            f = compute_features(hist[None], prep["goal"], prep["coef"], prep["static"])
             self.trace.append(f)
-        # write into fixed float32 buffers that torch tensors share (no per-call tensor allocation)
-        np.copyto(self._np_ctx, f.ctx)
-        np.copyto(self._np_dyn, f.dyn)
-        np.copyto(self._np_goal, f.goal)
+            np.copyto(self._np_ctx, f.ctx)
+            np.copyto(self._np_dyn, f.dyn)
+            np.copyto(self._np_goal, f.goal)
+            c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
         with torch.inference_mode():
             du = self._net(self._t_ctx, self._t_dyn, self._t_goal, prep["sit_code"]).tolist()[0]
-        c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
-        return np.array([u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]])
+        return u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]
 
     # ------------------------------------------------------------ rollout
     def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
@@ -308,24 +364,31 @@ class NeuralPlanner:
         has_rects = len(filt.rects) > 0
         rect_list = filt.rect_list
         need = filt.need
-        tanh, sin, hypot = math.tanh, math.sin, math.hypot
+        tanh, sin, hypot, sqrt = math.tanh, math.sin, math.hypot, math.sqrt
 
         def next_states(x: np.ndarray, us: np.ndarray) -> np.ndarray:
+            # the filter's candidates are clipped already (np.clip is idempotent: not repeated)
             f = np.array([-c0 * tanh(x[0]) + c2 * sin(x[1]) + c3 * x[1], -c1 * tanh(x[1]) + c4 * sin(x[0]) + c5 * x[0]])
-            return x[None] + dt * (np.clip(us, -um, um) + f[None])
+            return x[None] + dt * (us + f[None])
 
         H, L = int(sc.horizon), self.L
         xs = np.empty((H + 1, 2))
         us = np.empty((H, 2))
         xs[0] = sc.start
-        hist = np.repeat(sc.start[None], L, axis=0)
+        # the context windows are views win[T:T+L] (no per-step shift): the initial window
+        # (padded with the start, or ``history``) followed by the states after each step
+        win = np.empty((L + H, 2))
+        win[:L] = sc.start
         if history is not None and len(history):
             h = np.asarray(history, dtype=float).reshape(-1, 2)[-L:]
-            hist[L - len(h):] = h
+            win[L - len(h):L] = h
         x0, x1 = float(sc.start[0]), float(sc.start[1])
         u_prev = np.zeros(2) if u_start is None else np.asarray(u_start, dtype=float).reshape(2).copy()
         ux = uy = 0.0
-        dx = filt.point_dist(sc.start[None]) if has_rects else None
+        # point_dist of the current state as a list (the scalar fast path), as an array on demand
+        point_dist_list = filt.point_dist_list
+        ch_list = filt.ch_list
+        dx = point_dist_list(x0, x1)
         status, err = "timeout", f"horizon of {H} steps exhausted"
         interventions = evals = captured = 0
         cap2 = self.capture_radius ** 2
@@ -333,14 +396,14 @@ class NeuralPlanner:
         capturing = False
         st = self.settings
         sw, sd = st.stall_window, st.stall_distance
-        pw = self.progress_window
+        pw, pdist, hold, propose = self.progress_window, self.progress_distance, self.hold, self._propose
         best_d, best_t = hypot(x0 - gx, x1 - gy), 0
         T = 0
         for t in range(H):
             if (x0 - gx) ** 2 + (x1 - gy) ** 2 <= tol2:
                 status, err = "reached", ""
                 break
-            if t % self.hold == 0:
+            if t % hold == 0:
                 if time.perf_counter() - t0 > budget_s:
                     status, err = "timeout", f"wall-clock budget of {budget_s:g} s exceeded at step {t}"
                     break
@@ -352,32 +415,38 @@ class NeuralPlanner:
                 # (ours) terminal capture: near the goal with a clear line to it, steer
                 # straight in rather than ask the network (which tends to orbit the goal)
                 capturing = (cap2 > 0.0 and (x0 - gx) ** 2 + (x1 - gy) ** 2 <= cap2
-                             and bool(filt.admissible(np.array([x0, x1]), goal2)[0]))
+                             and bool(filt.admissible(np.array([x0, x1]), goal2, np.array([dx]))[0]))
                 if not capturing:
-                    up = self.propose(prep, hist, u_prev)
-                    ux, uy = min(um, max(-um, up[0])), min(um, max(-um, up[1]))
+                    p0, p1 = propose(prep, win[t:t + L], u_prev)
+                    ux, uy = min(um, max(-um, p0)), min(um, max(-um, p1))
                     evals += 1
             if capturing:  # the drift-compensating goal-directed control, fresh every step
                 ux = min(um, max(-um, NOMINAL_GAIN * (gx - x0) - (-c0 * tanh(x0) + c2 * sin(x1) + c3 * x1)))
                 uy = min(um, max(-um, NOMINAL_GAIN * (gy - x1) - (-c1 * tanh(x1) + c4 * sin(x0) + c5 * x0)))
                 captured += 1
-            # fast path: the held proposal, scalar dynamics and the Lipschitz bound
+            # fast path: the held proposal, scalar dynamics and, per rectangle, the
+            # Lipschitz bound (d(a) + d(b))/2 - L/2 < need before the exact test
             fx = -c0 * tanh(x0) + c2 * sin(x1) + c3 * x1
             fy = -c1 * tanh(x1) + c4 * sin(x0) + c5 * x0
             n0, n1 = x0 + dt * (ux + fx), x1 + dt * (uy + fy)
             ok = xmin <= n0 <= xmax and ymin <= n1 <= ymax
             db = None
             if ok and has_rects:
-                db = filt.point_dist(np.array([[n0, n1]]))
-                close = np.flatnonzero(((dx + db) * 0.5)[0] - 0.5 * hypot(n0 - x0, n1 - x1) < need)
-                for k in close:  # exact test on the few rectangles the bound cannot clear
-                    if segment_hits(x0, x1, n0, n1, rect_list[k], need):
+                half = 0.5 * hypot(n0 - x0, n1 - x1)
+                db = []
+                for k, (cx, cy, hx, hy) in enumerate(ch_list):  # point_dist_list, inlined
+                    qx, qy = abs(n0 - cx) - hx, abs(n1 - cy) - hy
+                    qx, qy = (qx if qx > 0.0 else 0.0), (qy if qy > 0.0 else 0.0)
+                    d = sqrt(qx * qx + qy * qy)
+                    db.append(d)
+                    if (dx[k] + d) * 0.5 - half < need and segment_hits(x0, x1, n0, n1, rect_list[k], need):
                         ok = False
                         break
             if ok:
                 a0, a1 = ux, uy
             else:
-                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_rejected=True)
+                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_rejected=True,
+                                dx=np.array([dx]) if has_rects else None)
                 interventions += 1
                 if u is None:
                     status, err = "infeasible", f"no admissible control at step {t}"
@@ -385,17 +454,15 @@ class NeuralPlanner:
                 a0, a1 = float(u[0]), float(u[1])
                 n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
                 db = None
-            if has_rects:
-                dx = db if db is not None else filt.point_dist(np.array([[n0, n1]]))
+            dx = db if db is not None else point_dist_list(n0, n1)
             x0, x1 = n0, n1
             us[t, 0], us[t, 1] = a0, a1
             xs[t + 1, 0], xs[t + 1, 1] = x0, x1
+            win[L + t, 0], win[L + t, 1] = x0, x1
             T = t + 1
-            hist[:-1] = hist[1:]
-            hist[-1, 0], hist[-1, 1] = x0, x1
             u_prev = us[t]
             d = hypot(x0 - gx, x1 - gy)
-            if d < best_d - self.progress_distance:
+            if d < best_d - pdist:
                 best_d, best_t = d, T
             if T >= sw and hypot(x0 - xs[T - sw, 0], x1 - xs[T - sw, 1]) < sd:
                 status, err = "stalled", f"moved less than {sd} m in {sw} steps"
@@ -408,11 +475,12 @@ class NeuralPlanner:
             if (x0 - gx) ** 2 + (x1 - gy) ** 2 <= tol2:
                 status, err = "reached", ""
         states, controls = xs[:T + 1].copy(), us[:T].copy()
-        # exact verification of the whole rollout (independent of the filter's fast path)
+        # exact verification of the whole rollout (independent of the filter's fast path):
+        # segments_clear_of_rects is path_clearance(states) >= r_body, with far pairs pruned
         if T > 0:
-            clear = path_clearance(states, sc.obstacles)
+            clear = segments_clear_of_rects(states[:-1], states[1:], sc.obstacles, sc.body_radius)
             inside = in_bounds(states, sc.bounds)
-            bad = np.flatnonzero((clear < sc.body_radius) | ~inside[1:])
+            bad = np.flatnonzero(~clear | ~inside[1:])
             if len(bad):
                 status, err = "collided", f"verification: segment {int(bad[0])} hits an obstacle or leaves the workspace"
         d0 = float(np.linalg.norm(sc.start - sc.goal))
