@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"
 include: "workflow/rules/models.smk"
+include: "workflow/rules/dagger.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
@@ -25,6 +26,7 @@ rule all:
         rules.instances.input,
         rules.demonstrations.input,
         rules.base_models.input,
+        rules.s1_models.input,
         rules.tables.output,
         rules.family_figures.input,
     default_target: True

@@ -106,6 +106,18 @@ s1:
   # run-time options of the S1 planner (dualmp.planners.neural.NeuralPlanner)
   planner:
     capture_radius: 4.0  # (ours) within 4 m of the goal and in clear view of it, steer straight in (0: off, the paper)
+  # (ours, docs/deviations.md) DAgger on the train split before evaluation: S1 is rolled
+  # out on the train instances, its rejected rollouts are relabelled by its teacher from
+  # `states` states evenly spaced along them, and the model is fine-tuned on the
+  # bootstrap demonstrations (share `replay` of each epoch) plus the relabels.
+  # rounds: 0 evaluates the paper's bootstrap-only S1.
+  dagger:
+    rounds: 1
+    states: 4
+    include_start: false  # the start's teacher solution is the bootstrap demonstration already
+    replay: 0.6
+    epochs: 12
+    lr: 3.0e-4
   train:
     epochs: 35
     lr: 1.0e-3

@@ -13,5 +13,7 @@ s2:
 s1:
   train:
     epochs: 2
+  dagger:
+    epochs: 1
 evaluate:
   shards: 2

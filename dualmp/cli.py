@@ -175,14 +175,65 @@ def cmd_train(a: argparse.Namespace) -> None:
     unknown = sorted(set(demos["instance_id"]) - set(scenarios))
     if unknown:
         raise CLIError(f"{a.demos} refers to instances missing from {a.instances}: {', '.join(unknown[:5])}")
+    train_cfg = dict(cfg["s1"]["train"])
+    n_boot = len(demos)
+    if a.init:
+        # a DAgger round: fine-tune the previous model on bootstrap + every round's relabels
+        from .learning.dagger import DAGGER_COLUMNS, DaggerSettings, mixture
+
+        dag_cfg = cfg["s1"].get("dagger") or {}
+        train_cfg.update({k: dag_cfg[k] for k in ("epochs", "lr") if k in dag_cfg})
+        parts = []
+        for i, path in enumerate(a.dagger or []):
+            d = read_table(path, DAGGER_COLUMNS, "DAgger relabel")
+            d["traj_id"] = f"{i}:" + d["traj_id"].astype(str)  # keep the rounds' trajectories apart
+            parts.append(d)
+        dagger = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
+        unknown = sorted(set(dagger["instance_id"]) - set(scenarios))
+        if unknown:
+            raise CLIError(f"DAgger relabels refer to instances missing from {a.instances}: {', '.join(unknown[:5])}")
+        try:
+            demos = mixture(demos, dagger, DaggerSettings.from_config(dag_cfg).replay)
+        except ValueError as exc:
+            raise CLIError(f"config key 's1.dagger': {exc}") from None
+    elif a.dagger:
+        raise CLIError("--dagger needs --init (the model the relabels were collected with)")
     t0 = time.perf_counter()
     try:
-        ckpt = train_model(demos, scenarios, cfg["s1"]["train"], log_csv=a.log_csv)
+        ckpt = train_model(demos, scenarios, train_cfg, log_csv=a.log_csv, init=a.init)
     except KeyError as exc:
         raise CLIError(f"config key 's1.train': {exc.args[0]}") from None
     save_checkpoint(ckpt, a.out)
-    _log(f"trained S1 on {len(demos)} rows of {demos['instance_id'].nunique()} demonstrations in "
-         f"{time.perf_counter() - t0:.1f} s -> {a.out}")
+    what = f"fine-tuned {a.init} on {n_boot} bootstrap + {len(demos) - n_boot} DAgger rows" if a.init else \
+        f"trained S1 on {len(demos)} rows of {demos['instance_id'].nunique()} demonstrations"
+    _log(f"{what} in {time.perf_counter() - t0:.1f} s -> {a.out}")
+
+
+def cmd_dagger(a: argparse.Namespace) -> None:
+    """S1 on every instance; S2 relabels on the rejected ones (learning/dagger.py)."""
+    from .learning.dagger import DaggerSettings, collect
+    from .solve import make_planner
+    from .torch_setup import single_thread
+
+    single_thread()
+    cfg = cfgmod.load(a.config)
+    timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
+    scenarios = _load_scenarios(a.instances, None, a.shard)
+    try:
+        settings = DaggerSettings.from_config(cfg.get("s1", {}).get("dagger"))
+        s1 = make_planner("NN", cfg, a.model)
+        teacher = make_planner(TEACHER_PLANNERS[a.teacher], cfg)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(str(exc)) from None
+    if hasattr(teacher, "prepare"):
+        teacher.prepare()
+    rows, summary = collect(s1, teacher, scenarios, settings, timeout, a.teacher, log=_log)
+    _write_parquet(rows, a.out)
+    if a.summary:
+        _write_parquet(summary, a.summary)
+    rej = int((~summary["s1_success"]).sum())
+    _log(f"dagger {a.teacher}: S1 rejected on {rej}/{len(summary)}; {int(summary['labels_ok'].sum())}/"
+         f"{int(summary['relabelled'].sum())} relabels solved, {len(rows)} rows -> {a.out}")
 
 
 # ---------------------------------------------------------------- bench
@@ -208,6 +259,7 @@ def cmd_bench(a: argparse.Namespace) -> None:
         run_handover(a, cfg, log=_log)
 
 
+TEACHER_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}
 BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
 
 
@@ -264,13 +316,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_demos)
 
-    s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations")
+    s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations (or fine-tune one: a DAgger round)")
     s.add_argument("--demos", required=True)
     s.add_argument("--instances", required=True, help="the instance file the demonstrations were solved on")
     s.add_argument("--config", nargs="+", required=True)
     s.add_argument("--out", required=True, help="checkpoint (.pt)")
     s.add_argument("--log-csv", help="per-epoch loss terms")
+    s.add_argument("--init", help="fine-tune this checkpoint (a DAgger round; epochs and lr from s1.dagger)")
+    s.add_argument("--dagger", nargs="+", help="DAgger relabel files (dualmp dagger) mixed with the demonstrations")
     s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("dagger", help="roll S1 out and relabel its rejected rollouts with the S2 teacher")
+    s.add_argument("--model", required=True, help="the S1 checkpoint to roll out")
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
+    s.add_argument("--instances", required=True)
+    s.add_argument("--shard", help="k/n: every n-th instance from k")
+    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--out", required=True, help="relabel rows Parquet (demonstration columns + traj_id)")
+    s.add_argument("--summary", help="one row per instance: S1 outcome and relabel counts")
+    s.set_defaults(func=cmd_dagger)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
     s.add_argument("what", choices=["s2", "s1", "handover"])

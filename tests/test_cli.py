@@ -39,3 +39,23 @@ def test_foreign_parquet_is_named(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "foreign.parquet" in proc.stderr and "instance_id" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_dagger_relabels_without_init_and_bad_dagger_config_are_named(tmp_path, root, capsys):
+    cfgs = [str(root / "config/config.yaml"), str(root / "config/test.yaml")]
+    inst = tmp_path / "train.parquet"
+    assert main(["instances", "--family", "LS", "--split", "train", "--config", *cfgs, "--out", str(inst)]) == 0
+    demos = tmp_path / "demos.parquet"
+    pd.DataFrame({"instance_id": ["LS-train-0000"] * 2, "family": "LS", "teacher": "cbf", "step": [0, 1],
+                  "x": [5.0, 4.9], "y": [5.0, 4.9], "ux": [-1.0, -1.0], "uy": [-1.0, -1.0],
+                  "x_next": [4.9, 4.8], "y_next": [4.9, 4.8]}).to_parquet(demos)
+    out = tmp_path / "m.pt"
+    rc = main(["train", "--demos", str(demos), "--instances", str(inst), "--config", *cfgs,
+               "--dagger", str(demos), "--out", str(out)])
+    assert rc == 2 and not out.exists()
+    assert "--dagger needs --init" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"s1": {"dagger": {"replay": 1.5}}}))
+    rc = main(["dagger", "--model", str(out), "--teacher", "cbf", "--instances", str(inst),
+               "--config", *cfgs, str(bad), "--out", str(tmp_path / "d.parquet")])
+    assert rc == 2 and "s1.dagger.replay" in capsys.readouterr().err

@@ -58,7 +58,7 @@ def test_dry_run_all_and_bad_config(tmp_path, root):
 
 
 @pytest.mark.slow
-def test_all_end_to_end_two_families(tmp_path, root):
+def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     """`snakemake all` on the tiny config (two families to keep CI short): tables with
     six planner rows, and every result file covering its eval instances exactly once."""
     _copy_workflow(root, tmp_path)
@@ -72,6 +72,19 @@ def test_all_end_to_end_two_families(tmp_path, root):
         for ext in ("md", "csv", "tex"):
             assert (tmp_path / f"reports/tables/{name}.{ext}").stat().st_size > 0
     assert (tmp_path / "reports/tables/comparison.md").exists()
+    # the configured DAgger round: one summary row per train instance, a fine-tuned model
+    # per (family, teacher), and that model is the one the S1 configurations evaluate
+    rounds = test_cfg["s1"]["dagger"]["rounds"]
+    assert rounds >= 1
+    for fam in ("LS", "BT"):
+        train_ids = set(pd.read_parquet(tmp_path / f"data/instances/{fam}/train.parquet")["instance_id"])
+        for t in ("cbf", "mpc"):
+            summ = pd.read_parquet(tmp_path / f"data/dagger/{fam}/{t}/round{rounds}_summary.parquet")
+            assert sorted(summ["instance_id"]) == sorted(train_ids)
+            assert (tmp_path / f"data/models/{fam}/{t}/dagger{rounds}.pt").stat().st_size > 0
+    shell = " ".join(_snake(tmp_path, "-n", "-F", "--printshellcmds", "data/eval/BT/DMP-MPC/results_0.parquet",
+                            "--configfile", "config/test.yaml", "config/ci.yaml").stdout.split())
+    assert f"--model data/models/BT/mpc/dagger{rounds}.pt" in shell, shell[-800:]
     for fam in ("LS", "BT"):
         ids = list(pd.read_parquet(tmp_path / f"data/instances/{fam}/eval.parquet")["instance_id"])
         for p in planners:
@@ -97,6 +110,7 @@ def test_all_end_to_end_two_families(tmp_path, root):
     dry = " ".join(_snake(tmp_path, "-n", "all", *cfgs).stdout.split())
     assert "evaluate_shard 1" in dry and "gather_eval 1" in dry, dry[-1500:]
     assert "train_base" not in dry and "bootstrap_shard" not in dry
+    assert "dagger_relabel" not in dry and "dagger_train" not in dry
     _snake(tmp_path, "-j2", "all", *cfgs)
     after = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
     timing = ["runtime_ms", "s1_ms", "s2_ms"]

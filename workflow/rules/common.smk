@@ -45,6 +45,14 @@ def s1_teacher(planner):
     return {"DMP-CBF": "cbf", "DMP-MPC": "mpc", "DMP-Warm": "mpc"}.get(base)
 
 
+def model_path(family, teacher, round_):
+    """The S1 checkpoint after DAgger round `round_` (0: the bootstrap base model)."""
+    stage = "base" if round_ == 0 else f"dagger{round_}"
+    return f"data/models/{family}/{teacher}/{stage}.pt"
+
+
 def s1_model(w):
+    """The S1 a configuration evaluates: the last configured DAgger round's."""
     t = s1_teacher(w.planner)
-    return [] if t is None else [f"data/models/{w.family}/{t}/base.pt"]
+    rounds = int(config["s1"].get("dagger", {}).get("rounds", 0))
+    return [] if t is None else [model_path(w.family, t, rounds)]

@@ -187,6 +187,17 @@ properties:
           escape: {type: boolean}
           progress_window: {type: [integer, "null"], minimum: 1}
           progress_distance: {type: number, minimum: 0}
+      dagger:
+        type: object
+        additionalProperties: false
+        description: "(ours) DAgger rounds on the train split before evaluation (dualmp.learning.dagger)"
+        properties:
+          rounds: {type: integer, minimum: 0}
+          states: {type: integer, minimum: 1}
+          include_start: {type: boolean}
+          replay: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          epochs: {type: integer, minimum: 1}
+          lr: {type: number, exclusiveMinimum: 0}
       train:
         type: object
         description: "options of dualmp.learning.train.DEFAULT_TRAIN_CONFIG (epochs, lr, weights, ...)"

@@ -1,0 +1,147 @@
+"""DAgger relabelling: System-2 corrections on the states System-1 itself visits.
+
+Paper §Continual learning and DESIGN §6: on an instance where S1's rollout is
+rejected, ``states`` states evenly spaced along that rollout are each solved by
+the arm's S2 teacher from that state; every successful S2 solution becomes a
+demonstration trajectory (one row per state–control pair, ``traj_id``
+``dagger{k}``).  Training then mixes the fixed bootstrap demonstrations with
+the relabels (``replay`` = the bootstrap share of the rows an epoch draws),
+so the policy learns corrective actions on its own state distribution without
+drifting toward the failure-biased recovery set.
+
+The states come from the strictly verified prefix of the rollout only: a
+state inside an obstacle is no place to start a demonstration.
+
+Used twice: on the train split before evaluation (``s1.dagger``, ours,
+docs/deviations.md), and on the eval blocks of continual learning.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pandas as pd
+
+from ..metrics import evaluate_rollout
+from ..planners.handover import residual_scenario, verified_prefix
+from ..scenario import Scenario
+from .demos import DEMO_COLUMNS, demo_rows
+
+DAGGER_COLUMNS = DEMO_COLUMNS + ("traj_id",)
+SUMMARY_COLUMNS = ("instance_id", "s1_success", "s1_status", "s1_steps", "relabelled", "labels_ok",
+                   "label_rows", "s2_ms", "errors")
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """``states`` relabelled per rejected rollout; ``include_start``: whether the
+    start is one of them (on the train split the start's S2 solution is the
+    bootstrap demonstration already); ``replay``: the bootstrap share of the
+    training mixture."""
+
+    states: int = 4
+    include_start: bool = True
+    replay: float = 0.6
+
+    def __post_init__(self) -> None:
+        if self.states < 1:
+            raise ValueError(f"dagger states must be >= 1, got {self.states}")
+        if not 0.0 < self.replay < 1.0:
+            raise ValueError(f"dagger replay must be in (0, 1), got {self.replay}")
+
+    @classmethod
+    def from_config(cls, section: dict | None) -> "DaggerSettings":
+        """From config ``s1.dagger`` (its training keys are the trainer's)."""
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in (section or {}).items() if k in known})
+
+
+def relabel_steps(last_ok: int, states: int, include_start: bool) -> list[int]:
+    """Distinct steps evenly spaced over the verified prefix 0..last_ok.
+
+    With the start: ``states`` points from 0 to last_ok inclusive; without:
+    the ``states`` interior-or-end points of ``states + 1`` equal pieces.
+    Fewer come back when the prefix is shorter than the request."""
+    last_ok = max(int(last_ok), 0)
+    if include_start:
+        grid = np.linspace(0.0, last_ok, states)
+    else:
+        grid = np.linspace(0.0, last_ok, states + 1)[1:]
+    steps = sorted(set(int(v) for v in np.round(grid)))
+    return [s for s in steps if include_start or s > 0]
+
+
+def relabel(sc: Scenario, states: np.ndarray, teacher, settings: DaggerSettings, budget_s: float,
+            teacher_name: str) -> tuple[list[pd.DataFrame], dict]:
+    """S2 solutions from the relabel states of one rejected S1 rollout.
+
+    Returns the demonstration frames of the successful solutions and a summary
+    of the attempts (failures are counted, with their reasons, never raised)."""
+    from ..solve import solve_one
+
+    xs = np.asarray(states, dtype=float).reshape(-1, 2)
+    last_ok = verified_prefix(sc, xs)
+    frames, ms, errors = [], 0.0, []
+    steps = relabel_steps(last_ok, settings.states, settings.include_start)
+    for k, t in enumerate(steps):
+        sub = residual_scenario(sc, xs[t], int(sc.horizon) - t)
+        ro = solve_one(teacher, sub, budget_s)
+        ms += 1e3 * ro.wall_time_s
+        ev = evaluate_rollout(sub, ro)
+        if ev["success"]:
+            d = demo_rows(sc.instance_id, sc.family, teacher_name, ro.states, ro.controls)
+            d["traj_id"] = f"dagger{k}"
+            frames.append(d)
+        else:
+            errors.append(f"step {t}: {ev['status']} {ev['error']}".strip())
+    return frames, {"relabelled": len(steps), "labels_ok": len(frames),
+                    "label_rows": int(sum(len(f) for f in frames)), "s2_ms": ms, "errors": "; ".join(errors)}
+
+
+def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, budget_s: float,
+            teacher_name: str, log=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Roll S1 out on every scenario and relabel the rejected ones.
+
+    Returns (DAgger rows with DAGGER_COLUMNS, one summary row per scenario)."""
+    from ..solve import solve_one
+
+    frames, summary = [], []
+    for sc in scenarios:
+        t0 = time.perf_counter()
+        ro = solve_one(s1, sc, budget_s)
+        ok = bool(evaluate_rollout(sc, ro)["success"])
+        row = {"instance_id": sc.instance_id, "s1_success": ok, "s1_status": ro.status,
+               "s1_steps": int(len(ro.controls)), "relabelled": 0, "labels_ok": 0, "label_rows": 0,
+               "s2_ms": 0.0, "errors": ""}
+        if not ok:
+            f, info = relabel(sc, ro.states, teacher, settings, budget_s, teacher_name)
+            frames.extend(f)
+            row.update(info)
+        summary.append(row)
+        if log:
+            log(f"{sc.instance_id}: S1 {'accepted' if ok else ro.status}, "
+                f"{row['labels_ok']}/{row['relabelled']} relabels ({time.perf_counter() - t0:.1f} s)")
+    rows = (pd.concat(frames, ignore_index=True) if frames
+            else pd.DataFrame({c: pd.Series(dtype=float) for c in DAGGER_COLUMNS}))
+    rows["step"] = rows["step"].astype("int64")
+    return rows[list(DAGGER_COLUMNS)], pd.DataFrame(summary, columns=list(SUMMARY_COLUMNS))
+
+
+def mixture(bootstrap: pd.DataFrame, dagger: pd.DataFrame, replay: float) -> pd.DataFrame:
+    """Bootstrap and DAgger rows with ``sample_weight``s giving the bootstrap rows
+    the share ``replay`` of every epoch's draw (all of it when there are no
+    relabels).  Trajectory ids keep the two apart (``boot`` / ``dagger{k}``;
+    a round prefix is the caller's)."""
+    if not 0.0 < replay < 1.0:
+        raise ValueError(f"replay must be in (0, 1), got {replay}")
+    b = bootstrap.copy()
+    if "traj_id" not in b:
+        b["traj_id"] = "boot"
+    if len(dagger) == 0:
+        b["sample_weight"] = 1.0 / max(len(b), 1)
+        return b
+    d = dagger.copy()
+    b["sample_weight"] = replay / len(b)
+    d["sample_weight"] = (1.0 - replay) / len(d)
+    return pd.concat([b, d], ignore_index=True)

@@ -1,0 +1,87 @@
+"""DAgger relabelling (learning/dagger.py): which states are relabelled, that
+every relabel is a verified S2 solution from a state S1 really visited, and
+the bootstrap/relabel mixture weights."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, strategies as st
+
+from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, collect, mixture,
+                                    relabel_steps)
+from dualmp.metrics import verify
+from dualmp.planners.cbf import CBFPlanner
+from dualmp.planners.handover import verified_prefix
+
+from test_handover import Greedy, scenario
+
+
+@given(last=st.integers(0, 2000), n=st.integers(1, 8), start=st.booleans())
+def test_relabel_steps_are_distinct_sorted_and_inside_the_prefix(last, n, start):
+    steps = relabel_steps(last, n, start)
+    assert steps == sorted(set(steps))
+    assert all(0 <= s <= last for s in steps)
+    assert len(steps) <= n
+    if start:
+        assert steps[0] == 0
+    else:
+        assert 0 not in steps
+    if last >= 2 * n:  # room for all of them, the last verified state among them
+        assert len(steps) == n
+        assert steps[-1] == (0 if start and n == 1 else last)
+
+
+def test_relabel_steps_even_spacing():
+    assert relabel_steps(300, 4, True) == [0, 100, 200, 300]
+    assert relabel_steps(300, 4, False) == [75, 150, 225, 300]
+
+
+def test_settings_reject_bad_values_and_ignore_training_keys():
+    with pytest.raises(ValueError, match="replay"):
+        DaggerSettings(replay=1.0)
+    with pytest.raises(ValueError, match="states"):
+        DaggerSettings(states=0)
+    s = DaggerSettings.from_config({"rounds": 2, "states": 3, "epochs": 12, "lr": 1e-4, "include_start": False})
+    assert (s.states, s.include_start, s.replay) == (3, False, 0.6)
+
+
+def test_collect_relabels_a_stuck_s1_with_verified_s2_solutions():
+    sc = scenario()
+    s1 = Greedy()  # drives into the box's face and stays there
+    rows, summary = collect(s1, CBFPlanner(), [sc], DaggerSettings(states=4, include_start=True), 30.0, "cbf")
+    assert list(rows.columns) == list(DAGGER_COLUMNS) and list(summary.columns) == list(SUMMARY_COLUMNS)
+    assert len(summary) == 1 and not summary["s1_success"].iloc[0]
+    s1_states = s1.rollout(sc).states
+    steps = relabel_steps(verified_prefix(sc, s1_states), 4, True)
+    assert summary["relabelled"].iloc[0] == len(steps) == 4
+    assert 1 <= summary["labels_ok"].iloc[0] <= 4
+    assert summary["label_rows"].iloc[0] == len(rows)
+    for tid, g in rows.groupby("traj_id"):
+        k = int(tid.removeprefix("dagger"))
+        g = g.sort_values("step")
+        assert g["step"].tolist() == list(range(len(g)))
+        xs = np.vstack([g[["x", "y"]].to_numpy(), g[["x_next", "y_next"]].to_numpy()[-1:]])
+        np.testing.assert_allclose(xs[0], s1_states[steps[k]])  # starts where S1 was
+        assert np.linalg.norm(xs[-1] - sc.goal) <= sc.goal_tol  # and reaches the goal
+        assert verify(sc, xs).first_collision < 0  # collision-free (a relabel starts mid-course)
+
+
+def test_collect_leaves_accepted_rollouts_alone():
+    sc = scenario()
+    sc.obstacles = np.zeros((0, 4))  # nothing in the way: the greedy S1 succeeds
+    rows, summary = collect(Greedy(), CBFPlanner(), [sc], DaggerSettings(), 30.0, "cbf")
+    assert len(rows) == 0 and list(rows.columns) == list(DAGGER_COLUMNS)
+    assert summary["s1_success"].tolist() == [True] and summary["relabelled"].tolist() == [0]
+
+
+@given(nb=st.integers(1, 50), nd=st.integers(0, 50), replay=st.floats(0.05, 0.95))
+def test_mixture_weights_give_the_bootstrap_its_share(nb, nd, replay):
+    boot = pd.DataFrame({"x": np.arange(nb, dtype=float)})
+    dag = pd.DataFrame({"x": np.arange(nd, dtype=float), "traj_id": ["dagger0"] * nd})
+    m = mixture(boot, dag, replay)
+    assert len(m) == nb + nd
+    is_boot = m["traj_id"] == "boot"
+    assert is_boot.sum() == nb
+    np.testing.assert_allclose(m["sample_weight"].sum(), 1.0)
+    np.testing.assert_allclose(m.loc[is_boot, "sample_weight"].sum(), replay if nd else 1.0)
