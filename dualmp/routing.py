@@ -275,3 +275,24 @@ def project(points: np.ndarray, x: np.ndarray, cum: np.ndarray | None = None) ->
     proj = a + t[:, None] * ab
     i = int(np.argmin(np.linalg.norm(proj - x, axis=1)))
     return float(cum[i] + t[i] * math.sqrt(den[i]))
+
+
+def project_window(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: float,
+                   back: float, ahead: float) -> tuple[float, float]:
+    """(arc length, distance) of the route point closest to x with arc length in
+    [s_prev − back, s_prev + ahead]: a windowed projection, so a route that
+    folds back near itself is not skipped ahead.  Each segment's candidate is
+    kept inside that segment (a window edge beyond it must not drag it out)."""
+    lo, hi = s_prev - back, s_prev + ahead
+    n = len(points) - 1  # segments
+    i0 = min(max(int(np.searchsorted(cum, lo, side="right")) - 1, 0), n - 1)  # a window past the end: the last one
+    i1 = max(min(int(np.searchsorted(cum, hi, side="left")) + 1, n), i0 + 1)
+    a, b, c0 = points[i0:i1], points[i0 + 1:i1 + 1], cum[i0:i1]
+    ab = b - a
+    seg = np.maximum(np.sqrt((ab * ab).sum(axis=1)), 1e-12)
+    s = np.clip(c0 + ((x - a) * ab).sum(axis=1) / seg, np.maximum(c0, lo), np.minimum(c0 + seg, hi))
+    s = np.maximum(s, c0)
+    proj = a + ((s - c0) / seg)[:, None] * ab
+    d = np.hypot(proj[:, 0] - x[0], proj[:, 1] - x[1])
+    i = int(np.argmin(d))
+    return float(s[i]), float(d[i])

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from dualmp import routing
 from dualmp.geometry import in_bounds, min_signed_distance, path_clearance, segment_rect_distance
-from dualmp.routing import arc_lengths, point_at, project, resample, shortest_path
+from dualmp.routing import arc_lengths, point_at, project, project_window, resample, shortest_path
 
 BOUNDS = (-10.0, 10.0, -10.0, 10.0)
 REL_TOL = 0.02  # the requirement
@@ -482,3 +482,18 @@ def test_project():
     # projection inverts point_at on the polyline
     for s in np.linspace(0.0, 12.0, 25):
         assert project(POLY, point_at(POLY, s)) == pytest.approx(s, abs=1e-12)
+
+
+@given(pts=st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), min_size=2, max_size=8),
+       x=st.tuples(st.floats(-6, 6), st.floats(-6, 6)), s_prev=st.floats(0, 20),
+       back=st.floats(0, 2), ahead=st.floats(0.1, 5))
+def test_project_window_stays_on_the_route_and_in_its_window(pts, x, s_prev, back, ahead):
+    P = np.asarray(pts, dtype=float)
+    cum = arc_lengths(P)
+    s, d = project_window(P, cum, np.asarray(x), s_prev, back, ahead)
+    assert -1e-9 <= s <= cum[-1] + 1e-9
+    # the distance is that of the route point at s
+    np.testing.assert_allclose(d, np.linalg.norm(point_at(P, s, cum) - np.asarray(x)), atol=1e-6)
+    # inside the window whenever the window meets the route
+    if s_prev - back <= cum[-1] and cum[-1] > 1e-6:
+        assert s >= min(s_prev - back, cum[-1]) - 1e-9

@@ -24,28 +24,10 @@ import numpy as np
 
 from ..geometry import in_bounds, segment_rect_distance
 from ..metrics import verify
-from ..routing import Route, arc_lengths, point_at
+from ..routing import Route, arc_lengths, point_at, project_window
 from ..scenario import Scenario
 
 REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
-
-
-def _window_project(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: float,
-                    back: float, ahead: float) -> tuple[float, float]:
-    """(arc length, distance) of the closest route point with arc length in
-    [s_prev − back, s_prev + ahead]."""
-    lo, hi = s_prev - back, s_prev + ahead
-    i0 = max(int(np.searchsorted(cum, lo, side="right")) - 1, 0)
-    i1 = min(int(np.searchsorted(cum, hi, side="left")) + 1, len(points) - 1)
-    i1 = max(i1, i0 + 1)
-    a, b, c0 = points[i0:i1], points[i0 + 1:i1 + 1], cum[i0:i1]
-    ab = b - a
-    seg = np.maximum(np.sqrt((ab * ab).sum(axis=1)), 1e-12)
-    s = np.clip(c0 + ((x - a) * ab).sum(axis=1) / seg, np.maximum(c0, lo), np.minimum(c0 + seg, hi))
-    proj = a + ((s - c0) / seg)[:, None] * ab
-    d = np.hypot(proj[:, 0] - x[0], proj[:, 1] - x[1])
-    i = int(np.argmin(d))
-    return float(s[i]), float(d[i])
 
 
 class RouteProgress:
@@ -73,9 +55,9 @@ class RouteProgress:
 
     def update(self, x) -> float:
         x = np.asarray(x, dtype=float)
-        s, d = _window_project(self.points, self.cum, x, self.s, 1.0, 3.0)
+        s, d = project_window(self.points, self.cum, x, self.s, 1.0, 3.0)
         if d > REPROJECT_DISTANCE:
-            s2, d2 = _window_project(self.points, self.cum, x, self.s, 1.0, math.inf)
+            s2, d2 = project_window(self.points, self.cum, x, self.s, 1.0, math.inf)
             if d2 < d:
                 s = s2
         self.s = s

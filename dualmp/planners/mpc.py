@@ -64,7 +64,7 @@ import numpy as np
 from .. import dynamics
 from ..dynamics import drift_casadi, drift_np, step_casadi, step_np
 from ..geometry import inflate, min_signed_distance, signed_distance
-from ..routing import Route, arc_lengths, guidance_route, point_at, reference_route, shortest_path
+from ..routing import Route, arc_lengths, guidance_route, point_at, project_window, reference_route, shortest_path
 from ..scenario import Scenario
 from .base import InfeasibleStep, LoopSettings, Rollout, run_closed_loop
 
@@ -375,26 +375,6 @@ def _rect_params(rects: np.ndarray, S: MPCSettings) -> np.ndarray:
                             0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1])])
 
 
-def _local_project(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: float,
-                   back: float, ahead: float) -> tuple[float, float]:
-    """(arc length, distance) of the route point closest to x within
-    [s_prev − back, s_prev + ahead]: a windowed projection, so a route that folds
-    back near itself is not skipped ahead."""
-    lo, hi = s_prev - back, s_prev + ahead
-    i0 = max(int(np.searchsorted(cum, lo, side="right")) - 1, 0)
-    i1 = min(int(np.searchsorted(cum, hi, side="left")) + 1, len(points) - 1)
-    i1 = max(i1, i0 + 1)
-    a, b, c0 = points[i0:i1], points[i0 + 1:i1 + 1], cum[i0:i1]
-    ab = b - a
-    seg = np.maximum(np.sqrt((ab * ab).sum(axis=1)), 1e-12)
-    s = np.clip(c0 + ((x - a) * ab).sum(axis=1) / seg, np.maximum(c0, lo), np.minimum(c0 + seg, hi))
-    s = np.maximum(s, c0)
-    proj = a + ((s - c0) / seg)[:, None] * ab
-    d = np.hypot(proj[:, 0] - x[0], proj[:, 1] - x[1])
-    i = int(np.argmin(d))
-    return float(s[i]), float(d[i])
-
-
 def _warm_arrays(warm_start: Any) -> tuple[np.ndarray, np.ndarray | None] | None:
     """Accept (T+1, 2) states, (T+1, 4) [x, y, u_x, u_y] rows (the last row's
     control ignored), an object with .states/.controls (a Rollout) or a
@@ -503,10 +483,10 @@ class MPCController:
     # -------------------------------------------------------- per step
     def _references(self, x: np.ndarray, t: int) -> np.ndarray:
         S = self.settings
-        self.s, dev = _local_project(self.route, self.cum, x, self.s, back=1.0, ahead=3.0)
+        self.s, dev = project_window(self.route, self.cum, x, self.s, back=1.0, ahead=3.0)
         if dev > S.replan_deviation and t - self.last_replan >= S.replan_every:
             self._replan(x, t)
-            self.s, _ = _local_project(self.route, self.cum, x, 0.0, back=0.0, ahead=3.0)
+            self.s, _ = project_window(self.route, self.cum, x, 0.0, back=0.0, ahead=3.0)
         # a shifted solution can sit in a local minimum (sliding along a wall
         # towards references beyond it): without progress, re-seed from the route
         self.s_hist.append(self.s)
