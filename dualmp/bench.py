@@ -158,28 +158,28 @@ def run_s1(args, cfg: dict, log=print) -> None:
     fams = args.families or list(cfg["families"])
     split = getattr(args, "split", None) or "eval"
     radii = getattr(args, "capture_radii", None)
+    stages = getattr(args, "stages", None) or ["base"]
     rows = []
     for fam in fams:
         scs = read_instances(Path(args.instances_dir) / fam / f"{split}.parquet")[: args.n]
-        for teacher in ("cbf", "mpc"):
+        for teacher, stage, radius in ((t, st, r) for t in ("cbf", "mpc") for st in stages for r in (radii or [None])):
             mdir = Path(args.models_dir) / fam / teacher
-            train_s = _training_seconds(mdir / "base_training.csv")
+            train_s = _training_seconds(mdir / f"{stage}_training.csv")
             demos = pd.read_parquet(Path(args.demos_dir) / fam / f"{teacher}.parquet", columns=["instance_id"])
-            for radius in (radii or [None]):
-                c = cfg
-                label = f"NN-{teacher}"
-                if radius is not None:
-                    s1 = dict(cfg.get("s1", {}))
-                    s1["planner"] = {**(s1.get("planner") or {}), "capture_radius": float(radius)}
-                    c = {**cfg, "s1": s1}
-                    label += f" capture {radius:g} m"
-                planner = make_planner("NN", c, str(mdir / "base.pt"))
-                r = _bench_rows(planner, scs, fam, label, args.timeout, train_s=train_s,
-                                demo_rows=len(demos), demo_trajectories=demos["instance_id"].nunique())
-                rows += r
-                d = pd.DataFrame(r)
-                log(f"{fam} {label}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.1f} ms, "
-                    f"trained in {train_s:.0f} s")
+            c = cfg
+            label = f"NN-{teacher}" + (f" {stage}" if len(stages) > 1 or stage != "base" else "")
+            if radius is not None:
+                s1 = dict(cfg.get("s1", {}))
+                s1["planner"] = {**(s1.get("planner") or {}), "capture_radius": float(radius)}
+                c = {**cfg, "s1": s1}
+                label += f" capture {radius:g} m"
+            planner = make_planner("NN", c, str(mdir / f"{stage}.pt"))
+            r = _bench_rows(planner, scs, fam, label, args.timeout, train_s=train_s,
+                            demo_rows=len(demos), demo_trajectories=demos["instance_id"].nunique())
+            rows += r
+            d = pd.DataFrame(r)
+            log(f"{fam} {label}: success {100 * d.success.mean():.1f} %, mean {d.runtime_ms.mean():.1f} ms, "
+                f"trained in {train_s:.0f} s")
     df = pd.DataFrame(rows)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -190,10 +190,11 @@ def run_s1(args, cfg: dict, log=print) -> None:
         demo_trajectories=("demo_trajectories", "first")).reset_index()
     lines = [
         "# System-1 benchmark (`dualmp bench s1`)", "",
-        f"NN alone (the base model of each teacher, `data/models/{{family}}/{{teacher}}/base.pt`) on the first "
+        f"NN alone (each teacher's models `data/models/{{family}}/{{teacher}}/{{stage}}.pt`, stages {', '.join(stages)}) on the first "
         f"{args.n} **{split}** instances per family, one thread, {platform.machine()}, Python {platform.python_version()}. "
         f"Wall time {(time.perf_counter() - t0) / 60:.1f} min. Success is the strict check. Training time is the "
-        "sum of the per-epoch times in the model's training log (one thread; data preparation excluded).", "",
+        "sum of the per-epoch times in the model's training log (one thread; data preparation excluded; for a "
+        "DAgger stage, the fine-tuning only).", "",
         "Targets (issue): NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
         "| model | family | n | success % | paper % | mean ms | median ms | p90 ms | paper ms | train s | paper train s | demos (traj / rows) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -236,7 +237,8 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     rows = []
     for fam in fams:
         scs = read_instances(Path(args.instances_dir) / fam / f"{args.split or 'probe'}.parquet")[: args.n]
-        paths = {t: str(Path(args.models_dir) / fam / t / "base.pt") for t in ("cbf", "mpc")}
+        stage = getattr(args, "stage", None) or "base"
+        paths = {t: str(Path(args.models_dir) / fam / t / f"{stage}.pt") for t in ("cbf", "mpc")}
         planners = {"MPC": make_configuration("MPC", cfg, paths)}
         for v in variants:
             c = dict(cfg)
@@ -271,7 +273,8 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     g["ratio"] = g["mean_ms"] / g["family"].map(base)
     lines = [
         f"# MC hand-over benchmark (`dualmp bench handover`)", "",
-        f"{args.arm} under each `dual` override beside MPC alone, on the first {args.n} instances of the "
+        f"{args.arm} (S1 models `{getattr(args, 'stage', None) or 'base'}.pt`) under each `dual` override beside "
+        f"MPC alone, on the first {args.n} instances of the "
         f"**{args.split or 'probe'}** split per family; each instance is planned by every variant before the next one, "
         f"one thread, {platform.machine()}, Python {platform.python_version()}. Wall time "
         f"{(time.perf_counter() - t0) / 60:.1f} min. Ratio = mean runtime / MPC mean runtime on the same "

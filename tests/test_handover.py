@@ -226,3 +226,24 @@ def test_by_default_s1s_first_attempt_runs_unmonitored_and_resumed_pieces_are_mo
     assert verify(sc, ro.states).success and out.repairs >= 1
     assert not s1.calls[0]["monitor"] and out.s1_status == "timeout"  # the paper's S1 proposal, to its horizon
     assert all(c["monitor"] for c in s1.calls[1:]) and len(s1.calls) >= 2
+
+
+def test_first_window_sets_how_long_the_first_attempt_may_go_without_progress():
+    """The greedy S1 gets stuck in front of the box: its monitored first attempt
+    stops about one first_window later (0: the progress window)."""
+    class Counting(Greedy):
+        def rollout(self, sc, budget_s=60.0, history=None, u_prev=None, monitor=None):
+            ro = super().rollout(sc, budget_s, history, u_prev, monitor)
+            self.lengths = getattr(self, "lengths", []) + [len(ro.states)]
+            return ro
+
+    first = {}
+    for w in (0, 96):
+        s1 = Counting()
+        _, out = DualPlanner(s1, CBFPlanner(), handover="interleave", repair_steps=12, progress_window=24,
+                             monitor_first=True, first_window=w, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
+        assert out.s1_status == "stalled" and s1.calls[0]["monitor"]
+        first[w] = s1.lengths[0]
+    assert first[96] - first[0] >= 96 - 24 - 4  # checks every 4 steps
+    with pytest.raises(ValueError, match="first_window"):
+        DualPlanner(Greedy(), CBFPlanner(), first_window=-1)

@@ -165,6 +165,7 @@ class DualSettings:
     progress_window: int = 80  # S1 stops when its progress along the route ...
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
     monitor_first: bool = False  # also monitor S1's first attempt (False: it runs as in the paper)
+    first_window: int = 0  # the first attempt's progress window when monitored (0: progress_window)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
 
@@ -193,7 +194,8 @@ class DualPlanner:
                  name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
-                 max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False) -> None:
+                 max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
+                 first_window: int = 0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -205,6 +207,9 @@ class DualPlanner:
         self.progress_window, self.progress_gain = int(progress_window), float(progress_gain)
         self.max_repairs = int(max_repairs)
         self.monitor_first = bool(monitor_first)
+        if first_window < 0:
+            raise ValueError(f"first_window must be >= 0 steps, got {first_window}")
+        self.first_window = int(first_window) or self.progress_window
         if not repair_budget > 0:
             raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
         self.repair_budget = float(repair_budget)
@@ -309,7 +314,7 @@ class DualPlanner:
         if self.handover == "interleave":
             route, key = self._route(sc)
             if route is not None and self.monitor_first:
-                monitor = RouteMonitor(RouteProgress(route.points), self.progress_window, self.progress_gain)
+                monitor = RouteMonitor(RouteProgress(route.points), self.first_window, self.progress_gain)
         ro1 = self._call_s1(sc, budget_s, monitor)
         ok1, c1 = _score(sc, ro1)
         conf1 = float(ro1.confidence) if math.isfinite(float(ro1.confidence)) else 0.0

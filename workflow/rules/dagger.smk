@@ -12,7 +12,8 @@ wildcard_constraints:
 
 
 def _dagger_cfg():
-    return canon(config["s1"].get("dagger", {}))
+    """The relabel and fine-tuning settings (not `rounds`: adding a round must not redo the earlier ones)."""
+    return canon({k: v for k, v in config["s1"].get("dagger", {}).items() if k != "rounds"})
 
 
 rule dagger_relabel:

@@ -234,3 +234,4 @@ properties:
       max_repairs: {type: integer, minimum: 0}
       repair_budget: {type: number, exclusiveMinimum: 0}
       monitor_first: {type: boolean}
+      first_window: {type: integer, minimum: 0}
