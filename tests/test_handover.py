@@ -3,14 +3,17 @@
 control flow with a real CBF S2 and a scripted S1 that really gets stuck."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 from dualmp.metrics import difficulty, verify
 from dualmp.planners.base import Rollout
 from dualmp.planners.cbf import CBFPlanner
 from dualmp.planners.dual import DualPlanner
-from dualmp.planners.handover import (RouteMonitor, RouteProgress, handover_index, residual_scenario,
+from dualmp.planners.handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index, residual_scenario,
                                       verified_prefix)
 from dualmp.routing import guidance_route
 
@@ -247,3 +250,55 @@ def test_first_window_sets_how_long_the_first_attempt_may_go_without_progress():
     assert first[96] - first[0] >= 96 - 24 - 4  # checks every 4 steps
     with pytest.raises(ValueError, match="first_window"):
         DualPlanner(Greedy(), CBFPlanner(), first_window=-1)
+
+
+@given(prog=st.lists(st.floats(0, 50), min_size=1, max_size=60), k=st.integers(0, 70),
+       length=st.floats(1, 60), left=st.integers(0, 400), pace=st.floats(0.05, 0.4))
+def test_deadline_index_is_the_latest_cut_s2_can_still_finish_from(prog, k, length, left, pace):
+    p = np.maximum.accumulate(np.asarray(prog))  # arc length along the route never decreases
+    k = min(k, len(p) - 1)
+    j = deadline_index(p, k, length, left, pace)
+    assert 0 <= j <= k
+    feasible = [i for i in range(k + 1) if length - p[i] <= pace * (left - i)]
+    assert j == (feasible[-1] if feasible else 0)
+
+
+def test_deadline_pace_moves_a_late_cut_back_to_where_s2_can_finish():
+    # S1 crawled 0.05 m/step along a 30 m route for 500 steps of a 520-step horizon:
+    # cut near the end, S2 would need 5 m / 0.15 = 33 steps but has 20 or fewer
+    p = 0.05 * np.arange(501)
+    late = handover_index(p, 500, 10)
+    assert late >= 480  # near the end (the best point, backed off 10 steps)
+    j = deadline_index(p, late, 30.0, 520, 0.15)
+    assert j < late and 30.0 - p[j] <= 0.15 * (520 - j) and 30.0 - p[j + 1] > 0.15 * (520 - j - 1)
+    with pytest.raises(ValueError, match="deadline_pace"):
+        DualPlanner(Greedy(), CBFPlanner(), deadline_pace=-0.1)
+
+
+def test_deadline_monitor_stops_a_wanderer_but_not_a_steady_pace():
+    route = np.array([[0.0, 0.0], [30.0, 0.0]])
+    H, pace, share = 500, 0.15, 0.5
+    steady = DeadlineMonitor(RouteProgress(route), H, pace, share)
+    assert not any(steady(T, (min(0.1 * T, 30.0), 0.0)) for T in range(4, H, 4))  # 0.1 m/step: fits
+    stuck = DeadlineMonitor(RouteProgress(route), H, pace, share)
+    # progresses 0.1 m/step to 5 m (step 50), then circles there (best 5.3 m): S2 would need
+    # 24.7 / 0.15 = 165 steps, more than half the steps left once T > 500 - 2 * 165 = 170
+    stops = [T for T in range(4, H, 4)
+             if stuck(T, (min(0.1 * T, 5.0) + 0.3 * math.cos(T), 0.3 * math.sin(T) if T > 50 else 0.0))]
+    assert stops and 164 <= stops[0] <= 180
+    # a route that needs more than the share from the start: the rule stays off
+    tight = DeadlineMonitor(RouteProgress(route), 300, pace, share)
+    assert not any(tight(T, (1.0, 0.0)) for T in range(4, 300, 4))
+    with pytest.raises(ValueError, match="deadline"):
+        DeadlineMonitor(RouteProgress(route), H, 0.0, share)
+    with pytest.raises(ValueError, match="deadline_share"):
+        DualPlanner(Greedy(), CBFPlanner(), deadline_share=0.5)  # needs deadline_pace
+
+
+def test_deadline_share_stops_the_first_attempt_of_a_stuck_s1():
+    s1 = Greedy()  # stuck in front of the box from about step 12 on, for the whole horizon
+    sc = scenario()
+    sc.horizon = 120
+    _, out = DualPlanner(s1, CBFPlanner(), handover="interleave", repair_steps=12, deadline_pace=0.15,
+                         deadline_share=0.5, name="DMP-CBF").plan_with_outcome(sc, 60.0)
+    assert s1.calls[0]["monitor"] and out.s1_status == "stalled"

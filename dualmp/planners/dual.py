@@ -39,7 +39,8 @@ from ..metrics import correctness, verify
 from ..scenario import Scenario
 from ..routing import guidance_route
 from .base import Rollout
-from .handover import RouteMonitor, RouteProgress, handover_index, residual_scenario, verified_prefix
+from .handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
+                       residual_scenario, verified_prefix)
 
 MODES = ("mc", "gate")
 HANDOVERS = ("restart", "interleave")
@@ -166,11 +167,22 @@ class DualSettings:
     progress_gain: float = 0.3  # ... grew less than this (m) over the window
     monitor_first: bool = False  # also monitor S1's first attempt (False: it runs as in the paper)
     first_window: int = 0  # the first attempt's progress window when monitored (0: progress_window)
+    deadline_pace: float = 0.0  # m/step: cut S1 no later than S2 at this pace can still finish (0: off)
+    deadline_share: float = 0.0  # stop S1's first attempt once S2 would need more than this share
+    #                              of the steps left (at deadline_pace; 0: off)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
 
 
 # ---------------------------------------------------------------- planner
+def _first_reason(monitors: list):
+    """One monitor from several: every one sees every check; the first reason wins."""
+    def monitor(T: int, x) -> str:
+        reasons = [m(T, x) for m in monitors]
+        return next((r for r in reasons if r), "")
+    return monitor
+
+
 def _score(sc: Scenario, ro: Rollout) -> tuple[bool, float]:
     """Strict success and soft correctness of a rollout; an unusable one scores ~0."""
     try:
@@ -195,7 +207,7 @@ class DualPlanner:
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
                  max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
-                 first_window: int = 0) -> None:
+                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -210,6 +222,12 @@ class DualPlanner:
         if first_window < 0:
             raise ValueError(f"first_window must be >= 0 steps, got {first_window}")
         self.first_window = int(first_window) or self.progress_window
+        if not deadline_pace >= 0:
+            raise ValueError(f"deadline_pace must be >= 0 m/step, got {deadline_pace}")
+        self.deadline_pace = float(deadline_pace)
+        if not 0.0 <= deadline_share <= 1.0 or (deadline_share > 0 and self.deadline_pace == 0):
+            raise ValueError(f"deadline_share must be in [0, 1] and needs deadline_pace > 0, got {deadline_share}")
+        self.deadline_share = float(deadline_share)
         if not repair_budget > 0:
             raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
         self.repair_budget = float(repair_budget)
@@ -313,8 +331,15 @@ class DualPlanner:
         route = monitor = None
         if self.handover == "interleave":
             route, key = self._route(sc)
-            if route is not None and self.monitor_first:
-                monitor = RouteMonitor(RouteProgress(route.points), self.first_window, self.progress_gain)
+            if route is not None:
+                monitors = []
+                if self.monitor_first:
+                    monitors.append(RouteMonitor(RouteProgress(route.points), self.first_window, self.progress_gain))
+                if self.deadline_share > 0:
+                    monitors.append(DeadlineMonitor(RouteProgress(route.points), int(sc.horizon),
+                                                    self.deadline_pace, self.deadline_share))
+                if monitors:
+                    monitor = monitors[0] if len(monitors) == 1 else _first_reason(monitors)
         ro1 = self._call_s1(sc, budget_s, monitor)
         ok1, c1 = _score(sc, ro1)
         conf1 = float(ro1.confidence) if math.isfinite(float(ro1.confidence)) else 0.0
@@ -432,6 +457,8 @@ class DualPlanner:
                 kv = verified_prefix(sc, cut_states)
                 prog = track.at(s_at).along(cut_states[: kv + 1])
                 k = handover_index(prog, kv, self.backoff_steps)
+                if self.deadline_pace > 0:  # leave S2 the steps it needs for the rest of the route
+                    k = deadline_index(prog, k, float(track.cum[-1]), left, self.deadline_pace)
                 gained = float(prog[k] - s_at)
                 if not xs and gained < self.progress_gain:
                     return None  # S1 got nowhere: nothing to keep, S2 solves the query from the start

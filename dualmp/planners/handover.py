@@ -111,6 +111,36 @@ class RouteMonitor:
         return ""
 
 
+class DeadlineMonitor:
+    """``monitor(T, x)`` for S1's first attempt: a reason to stop once S2, covering
+    ``pace`` m of route per step, would need more than ``share`` of the steps
+    left to finish the rest of the guidance route from S1's best point so far.
+
+    A policy that keeps moving without progressing (LSM's wandering) is
+    stopped while S2 still has room to repair; one that progresses at a
+    normal pace never triggers it on a route that fits the horizon.  A query
+    whose route needs more than that share from the start is left alone (the
+    rule would stop S1 before it moved)."""
+
+    def __init__(self, progress: RouteProgress, horizon: int, pace: float, share: float) -> None:
+        if not (pace > 0 and 0 < share <= 1):
+            raise ValueError(f"deadline pace must be > 0 and share in (0, 1], got {pace}, {share}")
+        self.progress, self.horizon, self.pace, self.share = progress, int(horizon), float(pace), float(share)
+        self.length = progress.length
+        self.best = progress.s
+        self.off = (self.length - self.best) / self.pace > self.share * self.horizon
+
+    def __call__(self, T: int, x) -> str:
+        if self.off:
+            return ""
+        self.best = max(self.best, self.progress.update(x))
+        need = (self.length - self.best) / self.pace
+        if need > self.share * (self.horizon - T):
+            return (f"MC: S2 would need {need:.0f} of the {self.horizon - T} steps left to finish the route "
+                    f"(more than {self.share:g} of them, at {self.pace:g} m/step; at step {T})")
+        return ""
+
+
 def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
     """Index of the last state up to which every segment keeps the disc clear
     and inside the workspace: the strict verifier's first failing segment."""
@@ -159,3 +189,18 @@ def residual_scenario(sc: Scenario, start: np.ndarray, horizon: int, progress: R
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     sub._cache[f"guidance_route_{key_clearance:.4f}"] = Route(pts, length, clearance)
     return sub
+
+
+def deadline_index(progress_along: np.ndarray, k: int, route_length: float, steps_left: int,
+                   pace: float) -> int:
+    """The latest cut j <= k from which S2, covering ``pace`` metres of route per
+    step, can still finish the route (``route_length`` - s_j metres) within the
+    ``steps_left`` - j steps the query has left; 0 when no such cut exists.
+
+    An S1 piece that ran out the horizon (a slow or wandering S1) would
+    otherwise be cut near its end, where no solver can reach the goal in the
+    steps that remain, and the MC would pay for a fresh S2 solve."""
+    p = np.asarray(progress_along, dtype=float)[: int(k) + 1]
+    j = np.arange(len(p))
+    ok = np.flatnonzero(route_length - p <= pace * (int(steps_left) - j))
+    return int(ok[-1]) if len(ok) else 0

@@ -235,3 +235,5 @@ properties:
       repair_budget: {type: number, exclusiveMinimum: 0}
       monitor_first: {type: boolean}
       first_window: {type: integer, minimum: 0}
+      deadline_pace: {type: number, minimum: 0}
+      deadline_share: {type: number, minimum: 0, maximum: 1}
