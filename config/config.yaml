@@ -147,3 +147,8 @@ dual:
   backoff_steps: 10    # S2 takes over this many steps before S1's best point
   max_repairs: 3       # hand-backs to S1; then S2 drives on while it progresses
   repair_budget: 1.0   # S2 repair steps past this x a fresh solve's: solve from the start
+  # stop S1's first attempt once S2 (at deadline_pace m of route per step; MPC's
+  # measured pace is 0.17) would need more than deadline_share of the steps left,
+  # and never cut S1 later than S2 could still finish from (0: off)
+  deadline_pace: 0.15
+  deadline_share: 0.7
