@@ -17,6 +17,7 @@ include: "workflow/rules/bootstrap.smk"
 include: "workflow/rules/models.smk"
 include: "workflow/rules/dagger.smk"
 include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/continual.smk"
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
 
@@ -28,5 +29,6 @@ rule all:
         rules.base_models.input,
         rules.s1_models.input,
         rules.tables.output,
+        rules.table4.output,
         rules.family_figures.input,
     default_target: True

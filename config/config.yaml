@@ -130,6 +130,20 @@ evaluate:
   shards: 4            # jobs per (family, planner); a cluster can run them all at once
   nn_teacher: cbf      # NN is the CBF-taught policy (its numbers match the paper's NN row)
 
+# Continual learning (paper §Continual learning, Table 4): the eval instances
+# shuffled once (seed) in `blocks` blocks; after each, S1 is relabelled in DAgger
+# fashion (`states` per rejected rollout, the start included) and fine-tuned from
+# the previous block's weights for `epochs` at `lr`, bootstrap rows `replay` of
+# each epoch; every stage is run on the probe split.
+continual:
+  blocks: 5
+  seed: 11
+  states: 4
+  include_start: true
+  replay: 0.6
+  epochs: 12
+  lr: 1.0e-4
+
 # Metacognitive controller (fields of dualmp.planners.dual.DualSettings).
 dual:
   threshold: 1.0       # accept S1 when correctness >= threshold (1.0: strict success)

@@ -15,5 +15,8 @@ s1:
     epochs: 2
   dagger:
     epochs: 1
+continual:
+  blocks: 2
+  epochs: 1
 evaluate:
   shards: 2

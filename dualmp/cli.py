@@ -171,17 +171,17 @@ def cmd_train(a: argparse.Namespace) -> None:
     demos = read_table(a.demos, DEMO_COLUMNS, "demonstration")
     if demos.empty:
         raise CLIError(f"demonstration file {a.demos} has no rows: the teacher solved no training instance")
-    scenarios = {s.instance_id: s for s in read_instances(a.instances)}
+    scenarios = {s.instance_id: s for path in a.instances for s in read_instances(path)}
     unknown = sorted(set(demos["instance_id"]) - set(scenarios))
     if unknown:
-        raise CLIError(f"{a.demos} refers to instances missing from {a.instances}: {', '.join(unknown[:5])}")
+        raise CLIError(f"{a.demos} refers to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")
     train_cfg = dict(cfg["s1"]["train"])
     n_boot = len(demos)
     if a.init:
         # a DAgger round: fine-tune the previous model on bootstrap + every round's relabels
         from .learning.dagger import DAGGER_COLUMNS, DaggerSettings, mixture
 
-        dag_cfg = cfg["s1"].get("dagger") or {}
+        dag_cfg = _dagger_section(cfg, a.section)
         train_cfg.update({k: dag_cfg[k] for k in ("epochs", "lr") if k in dag_cfg})
         parts = []
         for i, path in enumerate(a.dagger or []):
@@ -191,11 +191,11 @@ def cmd_train(a: argparse.Namespace) -> None:
         dagger = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
         unknown = sorted(set(dagger["instance_id"]) - set(scenarios))
         if unknown:
-            raise CLIError(f"DAgger relabels refer to instances missing from {a.instances}: {', '.join(unknown[:5])}")
+            raise CLIError(f"DAgger relabels refer to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")
         try:
             demos = mixture(demos, dagger, DaggerSettings.from_config(dag_cfg).replay)
         except ValueError as exc:
-            raise CLIError(f"config key 's1.dagger': {exc}") from None
+            raise CLIError(f"config key '{a.section}': {exc}") from None
     elif a.dagger:
         raise CLIError("--dagger needs --init (the model the relabels were collected with)")
     t0 = time.perf_counter()
@@ -209,6 +209,11 @@ def cmd_train(a: argparse.Namespace) -> None:
     _log(f"{what} in {time.perf_counter() - t0:.1f} s -> {a.out}")
 
 
+def _dagger_section(cfg: dict, name: str) -> dict:
+    """The config section holding the DAgger settings: ``s1.dagger`` (train split) or ``continual``."""
+    return dict((cfg.get("s1", {}).get("dagger") if name == "s1.dagger" else cfg.get(name)) or {})
+
+
 def cmd_dagger(a: argparse.Namespace) -> None:
     """S1 on every instance; S2 relabels on the rejected ones (learning/dagger.py)."""
     from .learning.dagger import DaggerSettings, collect
@@ -219,8 +224,18 @@ def cmd_dagger(a: argparse.Namespace) -> None:
     cfg = cfgmod.load(a.config)
     timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
     scenarios = _load_scenarios(a.instances, None, a.shard)
+    section = _dagger_section(cfg, a.section)
+    if a.block is not None:  # a continual-learning block of the (eval) instances
+        from .learning.dagger import block_of
+
+        try:
+            keep = set(block_of([s.instance_id for s in scenarios], a.block, int(section["blocks"]),
+                                int(section["seed"])))
+        except (KeyError, ValueError) as exc:
+            raise CLIError(f"config section '{a.section}': {exc}") from None
+        scenarios = [s for s in scenarios if s.instance_id in keep]
     try:
-        settings = DaggerSettings.from_config(cfg.get("s1", {}).get("dagger"))
+        settings = DaggerSettings.from_config(section)
         s1 = make_planner("NN", cfg, a.model)
         teacher = make_planner(TEACHER_PLANNERS[a.teacher], cfg)
     except (ValueError, FileNotFoundError) as exc:
@@ -234,6 +249,42 @@ def cmd_dagger(a: argparse.Namespace) -> None:
     rej = int((~summary["s1_success"]).sum())
     _log(f"dagger {a.teacher}: S1 rejected on {rej}/{len(summary)}; {int(summary['labels_ok'].sum())}/"
          f"{int(summary['relabelled'].sum())} relabels solved, {len(rows)} rows -> {a.out}")
+
+
+def cmd_probe_gather(a: argparse.Namespace) -> None:
+    """One (family, teacher)'s probe results per stage -> probe.parquet (DESIGN §7)."""
+    from .reports.continual import probe_frame
+
+    files = {}
+    for spec in a.stage:
+        stage, sep, path = spec.partition("=")
+        if not sep or not stage or not path:
+            raise CLIError(f"--stage wants STAGE=FILE, got {spec!r}")
+        files[stage] = path
+    try:
+        df = probe_frame(files, a.family, a.teacher)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(df, a.out)
+    _log(f"probe {a.family}/{a.teacher}: {len(files)} stages x {len(df) // max(len(files), 1)} instances -> {a.out}")
+
+
+def cmd_table4(a: argparse.Namespace) -> None:
+    """Table 4 and the continual-learning figures from the probe.parquet files."""
+    from .reports.continual import plot_continual, stage_names, table4, write_table4
+    from .scenario import read_table
+
+    stages = stage_names(a.blocks)
+    probes = {}
+    for path in a.probes:
+        df = read_table(path, ("stage", "instance_id", "family", "teacher", "success", "quality"), "probe")
+        missing = sorted(set(stages) - set(df["stage"]))
+        if missing:
+            raise CLIError(f"{path} lacks the stages {', '.join(missing)}")
+        probes[(str(df["family"].iloc[0]), str(df["teacher"].iloc[0]))] = df
+    paths = write_table4(table4(probes, stages), stages, a.out)
+    paths += plot_continual(probes, stages, a.figures)
+    _log(f"wrote {len(paths)} files: {', '.join(str(p) for p in paths)}")
 
 
 # ---------------------------------------------------------------- bench
@@ -318,12 +369,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations (or fine-tune one: a DAgger round)")
     s.add_argument("--demos", required=True)
-    s.add_argument("--instances", required=True, help="the instance file the demonstrations were solved on")
+    s.add_argument("--instances", required=True, nargs="+",
+                   help="the instance file(s) the demonstrations and relabels were solved on")
     s.add_argument("--config", nargs="+", required=True)
     s.add_argument("--out", required=True, help="checkpoint (.pt)")
     s.add_argument("--log-csv", help="per-epoch loss terms")
     s.add_argument("--init", help="fine-tune this checkpoint (a DAgger round; epochs and lr from s1.dagger)")
     s.add_argument("--dagger", nargs="+", help="DAgger relabel files (dualmp dagger) mixed with the demonstrations")
+    s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
+                   help="with --init: the config section of the epochs, lr and replay share")
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("dagger", help="roll S1 out and relabel its rejected rollouts with the S2 teacher")
@@ -334,7 +388,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", nargs="+", required=True)
     s.add_argument("--out", required=True, help="relabel rows Parquet (demonstration columns + traj_id)")
     s.add_argument("--summary", help="one row per instance: S1 outcome and relabel counts")
+    s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
+                   help="the config section of the relabel settings (and, with --block, of blocks and seed)")
+    s.add_argument("--block", type=int, help="continual learning: relabel only this block (0-based) of the instances")
     s.set_defaults(func=cmd_dagger)
+
+    s = sub.add_parser("probe-gather", help="continual learning: one (family, teacher)'s probe results per stage")
+    s.add_argument("--family", required=True)
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
+    s.add_argument("--stage", nargs="+", required=True, help="STAGE=FILE, e.g. Base=probe_Base.parquet, in order")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_probe_gather)
+
+    s = sub.add_parser("table4", help="Table 4 (continual learning) and its figures from probe.parquet files")
+    s.add_argument("--probes", nargs="+", required=True)
+    s.add_argument("--blocks", type=int, required=True)
+    s.add_argument("--out", default="reports/tables")
+    s.add_argument("--figures", default="reports/figures")
+    s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
     s.add_argument("what", choices=["s2", "s1", "handover"])

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from hypothesis import given, strategies as st
 
-from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, collect, mixture,
+from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, block_of, collect, mixture,
                                     relabel_steps)
 from dualmp.metrics import verify
 from dualmp.planners.cbf import CBFPlanner
@@ -85,3 +85,18 @@ def test_mixture_weights_give_the_bootstrap_its_share(nb, nd, replay):
     assert is_boot.sum() == nb
     np.testing.assert_allclose(m["sample_weight"].sum(), 1.0)
     np.testing.assert_allclose(m.loc[is_boot, "sample_weight"].sum(), replay if nd else 1.0)
+
+
+@given(n=st.integers(0, 60), blocks=st.integers(1, 7), seed=st.integers(0, 5))
+def test_blocks_partition_the_instances(n, blocks, seed):
+    ids = [f"X-eval-{i:04d}" for i in range(n)]
+    parts = [block_of(ids, k, blocks, seed) for k in range(blocks)]
+    assert sorted(sum(parts, [])) == ids  # every instance in exactly one block
+    sizes = [len(p) for p in parts]
+    assert max(sizes) - min(sizes) <= 1
+    assert parts == [block_of(ids, k, blocks, seed) for k in range(blocks)]  # deterministic
+
+
+def test_block_out_of_range_is_named():
+    with pytest.raises(ValueError, match="block 5"):
+        block_of(["a", "b"], 5, 5, 0)

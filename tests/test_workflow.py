@@ -98,6 +98,19 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
             for r, t in zip(res.itertuples(), trj.itertuples()):
                 if r.success:
                     assert verify(scs[r.instance_id], np.stack([t.x, t.y], axis=1)).success
+    # continual learning: one probe row per (stage, probe instance), Table 4 and its figures
+    blocks = test_cfg["continual"]["blocks"]
+    for fam in ("LS", "BT"):
+        n_probe = len(pd.read_parquet(tmp_path / f"data/instances/{fam}/probe.parquet"))
+        for t in ("cbf", "mpc"):
+            pr = pd.read_parquet(tmp_path / f"data/continual/{fam}/{t}/probe.parquet")
+            assert sorted(pr["stage"].unique()) == sorted(["Base"] + [f"B{k}" for k in range(blocks)])
+            assert len(pr) == (blocks + 1) * n_probe
+            assert (tmp_path / f"data/continual/{fam}/{t}/block{blocks - 1}.pt").stat().st_size > 0
+    t4 = pd.read_csv(tmp_path / "reports/tables/table4.csv")
+    assert sorted(zip(t4["family"], t4["teacher"])) == sorted((f, t) for f in ("LS", "BT") for t in ("cbf", "mpc"))
+    for what in ("success", "quality"):
+        assert (tmp_path / f"reports/figures/continual_{what}.png").stat().st_size > 1000
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout

@@ -13,7 +13,8 @@ The states come from the strictly verified prefix of the rollout only: a
 state inside an obstacle is no place to start a demonstration.
 
 Used twice: on the train split before evaluation (``s1.dagger``, ours,
-docs/deviations.md), and on the eval blocks of continual learning.
+docs/deviations.md), and on the eval blocks of continual learning
+(``continual``: the eval instances shuffled once, ``block_of``).
 """
 from __future__ import annotations
 
@@ -145,3 +146,14 @@ def mixture(bootstrap: pd.DataFrame, dagger: pd.DataFrame, replay: float) -> pd.
     b["sample_weight"] = replay / len(b)
     d["sample_weight"] = (1.0 - replay) / len(d)
     return pd.concat([b, d], ignore_index=True)
+
+
+def block_of(ids: list[str], block: int, blocks: int, seed: int) -> list[str]:
+    """The instance ids of continual-learning block ``block`` (0-based) of
+    ``blocks``: the ids shuffled once with ``seed`` and cut into consecutive,
+    near-equal blocks (paper: 500 eval instances, five blocks of 100)."""
+    if not 0 <= block < blocks:
+        raise ValueError(f"block {block} is not in 0..{blocks - 1}")
+    order = np.random.default_rng(seed).permutation(len(ids))
+    edges = np.linspace(0, len(ids), blocks + 1).round().astype(int)
+    return [ids[i] for i in order[edges[block]:edges[block + 1]]]

@@ -59,7 +59,7 @@ definitions:
           keep_start_goal: {type: number, minimum: 0}
           keep_between: {type: number, minimum: 0}
           place_tries: {type: integer, minimum: 1}
-required: [families, splits, max_draws, robot, drift, family_params, s2, s1, evaluate, dual]
+required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual]
 properties:
   families:
     type: array
@@ -206,6 +206,19 @@ properties:
           lr: {type: number, exclusiveMinimum: 0}
           batch_size: {type: integer, minimum: 1}
           seed: {type: integer, minimum: 0}
+  continual:
+    type: object
+    additionalProperties: false
+    required: [blocks, seed]
+    description: "continual learning (Table 4): blocks of the eval split, DAgger relabels, fine-tuning"
+    properties:
+      blocks: {type: integer, minimum: 1}
+      seed: {type: integer, minimum: 0}
+      states: {type: integer, minimum: 1}
+      include_start: {type: boolean}
+      replay: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      epochs: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
   evaluate:
     type: object
     additionalProperties: false

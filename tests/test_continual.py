@@ -1,0 +1,46 @@
+"""Table 4 and the probe file of continual learning (reports/continual.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dualmp.reports.continual import PROBE_COLUMNS, probe_frame, stage_names, table4, write_table4
+
+
+def _stage(tmp_path, name, success, quality):
+    ids = [f"LS-probe-{i:04d}" for i in range(len(success))]
+    df = pd.DataFrame({"instance_id": ids, "success": success, "quality": quality,
+                       "runtime_ms": 1.0, "status": ["reached" if s else "stalled" for s in success]})
+    p = tmp_path / f"probe_{name}.parquet"
+    df.to_parquet(p)
+    return p
+
+
+def test_probe_frame_and_table4_by_hand(tmp_path):
+    stages = stage_names(2)
+    assert stages == ["Base", "B0", "B1"]
+    files = {
+        "Base": _stage(tmp_path, "Base", [True, False, False, False], [0.5, np.nan, np.nan, np.nan]),
+        "B0": _stage(tmp_path, "B0", [True, True, False, False], [0.6, 0.4, np.nan, np.nan]),
+        "B1": _stage(tmp_path, "B1", [True, True, True, False], [0.7, 0.5, 0.6, np.nan]),
+    }
+    probe = probe_frame(files, "LS", "cbf")
+    assert list(probe.columns) == list(PROBE_COLUMNS) and len(probe) == 12
+    assert len({tuple(g) for _, g in probe.groupby("stage")["instance_id"]}) == 1
+    t4 = table4({("LS", "cbf"): probe}, stages)
+    r = t4.iloc[0]
+    assert (r["Base"], r["B0"], r["B1"]) == (25.0, 50.0, 75.0) and r["delta"] == 50.0
+    assert r["delta_q"] == pytest.approx(0.6 - 0.5)
+    assert r["Base_lo"] < 25.0 < r["Base_hi"] and r["n"] == 4
+    paths = write_table4(t4, stages, tmp_path / "out")
+    md = (tmp_path / "out/table4.md").read_text()
+    assert "| LS | CBF | 25.0 | 50.0 | 75.0 | +50.0 | +0.100 |" in md
+    assert {p.suffix for p in paths} == {".md", ".csv", ".tex"}
+
+
+def test_stages_must_cover_the_same_instances(tmp_path):
+    a = _stage(tmp_path, "Base", [True, False], [0.5, np.nan])
+    b = _stage(tmp_path, "B0", [True], [0.5])
+    with pytest.raises(ValueError, match="B0"):
+        probe_frame({"Base": a, "B0": b}, "LS", "cbf")
