@@ -234,10 +234,10 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     t0 = time.perf_counter()
     variants = [json.loads(v) if isinstance(v, str) else dict(v) for v in (args.variants or DEFAULT_HANDOVER_VARIANTS)]
     fams = args.families or list(cfg["families"])
+    stage = getattr(args, "stage", None) or "base"
     rows = []
     for fam in fams:
         scs = read_instances(Path(args.instances_dir) / fam / f"{args.split or 'probe'}.parquet")[: args.n]
-        stage = getattr(args, "stage", None) or "base"
         paths = {t: str(Path(args.models_dir) / fam / t / f"{stage}.pt") for t in ("cbf", "mpc")}
         planners = {"MPC": make_configuration("MPC", cfg, paths)}
         for v in variants:
@@ -273,7 +273,7 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     g["ratio"] = g["mean_ms"] / g["family"].map(base)
     lines = [
         f"# MC hand-over benchmark (`dualmp bench handover`)", "",
-        f"{args.arm} (S1 models `{getattr(args, 'stage', None) or 'base'}.pt`) under each `dual` override beside "
+        f"{args.arm} (S1 models `{stage}.pt`) under each `dual` override beside "
         f"MPC alone, on the first {args.n} instances of the "
         f"**{args.split or 'probe'}** split per family; each instance is planned by every variant before the next one, "
         f"one thread, {platform.machine()}, Python {platform.python_version()}. Wall time "

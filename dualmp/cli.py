@@ -271,19 +271,19 @@ def cmd_probe_gather(a: argparse.Namespace) -> None:
 
 def cmd_table4(a: argparse.Namespace) -> None:
     """Table 4 and the continual-learning figures from the probe.parquet files."""
-    from .reports.continual import plot_continual, stage_names, table4, write_table4
+    from .reports.continual import PROBE_COLUMNS, plot_continual, stage_names, table4, write_table4
     from .scenario import read_table
 
     stages = stage_names(a.blocks)
     probes = {}
     for path in a.probes:
-        df = read_table(path, ("stage", "instance_id", "family", "teacher", "success", "quality"), "probe")
+        df = read_table(path, PROBE_COLUMNS, "probe")
         missing = sorted(set(stages) - set(df["stage"]))
         if missing:
             raise CLIError(f"{path} lacks the stages {', '.join(missing)}")
         probes[(str(df["family"].iloc[0]), str(df["teacher"].iloc[0]))] = df
-    paths = write_table4(table4(probes, stages), stages, a.out)
-    paths += plot_continual(probes, stages, a.figures)
+    t4 = table4(probes, stages)
+    paths = write_table4(t4, stages, a.out) + plot_continual(t4, stages, a.figures)
     _log(f"wrote {len(paths)} files: {', '.join(str(p) for p in paths)}")
 
 

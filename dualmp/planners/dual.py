@@ -458,7 +458,7 @@ class DualPlanner:
                 prog = track.at(s_at).along(cut_states[: kv + 1])
                 k = handover_index(prog, kv, self.backoff_steps)
                 if self.deadline_pace > 0:  # leave S2 the steps it needs for the rest of the route
-                    k = deadline_index(prog, k, float(track.cum[-1]), left, self.deadline_pace)
+                    k = deadline_index(prog, k, track.length, left, self.deadline_pace)
                 gained = float(prog[k] - s_at)
                 if not xs and gained < self.progress_gain:
                     return None  # S1 got nowhere: nothing to keep, S2 solves the query from the start

@@ -89,25 +89,20 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -
     return _write(out_dir, "table4", md, t4, tex)
 
 
-def plot_continual(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str], out_dir: str | Path) -> list[Path]:
-    """Figs. CL: S1 success and mean Q of its successes against the stage, one panel per family."""
+def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:
+    """Figs. CL from ``table4``'s rows: S1 success and mean Q of its successes against
+    the stage, one panel per family, one curve per teacher."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fams = list(dict.fromkeys(f for f, _ in probes))
+    fams = list(dict.fromkeys(t4["family"]))
     paths = []
     for what, ylabel in (("success", "S1 success on the probe set (%)"), ("quality", "mean Q of S1 successes")):
+        cols = list(stages) if what == "success" else [f"q_{st}" for st in stages]
         fig, axes = plt.subplots(1, len(fams), figsize=(2.6 * len(fams), 2.6), squeeze=False, sharey=True)
         for ax, fam in zip(axes[0], fams):
-            for (f, teacher), df in probes.items():
-                if f != fam:
-                    continue
-                ys = []
-                for st in stages:
-                    d = df[df["stage"] == st]
-                    ok = d["success"].astype(bool)
-                    ys.append(100.0 * ok.mean() if what == "success" else
-                              (float(d.loc[ok, "quality"].mean()) if ok.any() else np.nan))
-                ax.plot(range(len(stages)), ys, "o-", ms=3, label=f"{teacher.upper()}-taught")
+            for r in t4[t4["family"] == fam].itertuples(index=False):
+                ax.plot(range(len(stages)), [getattr(r, c) for c in cols], "o-", ms=3,
+                        label=f"{r.teacher.upper()}-taught")
             ax.set_xticks(range(len(stages)), stages, fontsize=7)
             ax.set_title(fam, fontsize=9)
             ax.grid(alpha=0.3)
@@ -115,8 +110,8 @@ def plot_continual(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence
         axes[0][-1].legend(fontsize=7)
         fig.tight_layout()
         for ext in ("png", "pdf"):
-            p = out_dir / f"continual_{what}.{ext}"
-            fig.savefig(p, dpi=150)
-            paths.append(p)
+            path = out_dir / f"continual_{what}.{ext}"
+            fig.savefig(path, dpi=150)
+            paths.append(path)
         plt.close(fig)
     return paths
