@@ -104,8 +104,12 @@ s2:
 # System-1 neural policy (keys of dualmp.learning.train.DEFAULT_TRAIN_CONFIG).
 s1:
   # run-time options of the S1 planner (dualmp.planners.neural.NeuralPlanner)
+  # (the defaults of every configuration's s1.planner, and the options of the
+  # DAgger and continual-learning rollouts)
   planner:
     capture_radius: 4.0  # (ours) within 4 m of the goal and in clear view of it, steer straight in (0: off, the paper)
+    # escape (ours, NeuralPlanner default true): the filter's last tier, full-authority
+    # controls in 16 directions; false gives the paper's tiers
   # (ours, docs/deviations.md) DAgger on the train split before evaluation: S1 is rolled
   # out on the train instances, its rejected rollouts are relabelled by its teacher from
   # `states` states evenly spaced along them, and the model is fine-tuned on the
@@ -124,11 +128,102 @@ s1:
     batch_size: 64
     seed: 7
 
-# Evaluation of the Table-1 configurations on the eval split.
+# Evaluation of every configuration of the registry below on the eval split.
 evaluate:
-  planners: [NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm]
-  shards: 4            # jobs per (family, planner); a cluster can run them all at once
-  nn_teacher: cbf      # NN is the CBF-taught policy (its numbers match the paper's NN row)
+  shards: 4            # jobs per (family, configuration); a cluster can run them all at once
+
+# The configuration registry (dualmp/configurations.py, docs/configurations.md):
+# every planner the workflow evaluates and the tables show, declared once.
+# Each entry: label (the tables' name), compare (the paper's Table-1 row it is
+# set beside), s1 {teacher, stage base|daggerK, planner: S1 options over
+# s1.planner}, s2 {planner cbf|mpc, settings over s2.<planner>}, mc {mode
+# mc|gate, warm, handover, other `dual` fields over `dual`}.  An overlay adds
+# an entry, or drops one with `NAME: null`.
+configurations:
+  # ours: DAgger-trained S1 with terminal capture and the escape tier; the MC
+  # interleaves S1 and S2 under deadline rules (docs/dual.md)
+  NN:
+    label: NN
+    compare: NN
+    s1: {teacher: cbf, stage: dagger1}
+  CBF:
+    label: CBF
+    compare: CBF
+    s2: {planner: cbf}
+  MPC:
+    label: MPC
+    compare: MPC
+    s2: {planner: mpc}
+  DMP-CBF:
+    label: DMP-CBF
+    compare: DMP-CBF
+    s1: {teacher: cbf, stage: dagger1}
+    s2: {planner: cbf}
+    mc: {mode: mc, warm: false, handover: interleave}
+  DMP-MPC:
+    label: DMP-MPC
+    compare: DMP-MPC
+    s1: {teacher: mpc, stage: dagger1}
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: false, handover: interleave}
+  DMP-Warm:
+    label: DMP-Warm
+    compare: DMP-Warm
+    s1: {teacher: mpc, stage: dagger1}
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: true, handover: interleave}
+  # the paper's Table 1 as the paper describes it: S1 by behaviour cloning on
+  # the bootstrap demonstrations only, no terminal capture, the paper's filter
+  # tiers; the MC escalates to S2 solving from the start (DMP-Warm: warm-started
+  # from the rejected S1 rollout)
+  NN-paper:
+    label: NN (paper)
+    compare: NN
+    s1: &s1_paper_cbf {teacher: cbf, stage: base, planner: {capture_radius: 0.0, escape: false}}
+  DMP-CBF-paper:
+    label: DMP-CBF (paper)
+    compare: DMP-CBF
+    s1: *s1_paper_cbf
+    s2: {planner: cbf}
+    mc: &mc_paper {mode: mc, warm: false, handover: restart, deadline_pace: 0.0, deadline_share: 0.0}
+  DMP-MPC-paper:
+    label: DMP-MPC (paper)
+    compare: DMP-MPC
+    s1: &s1_paper_mpc {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: false}}
+    s2: {planner: mpc}
+    mc: *mc_paper
+  DMP-Warm-paper:
+    label: DMP-Warm (paper)
+    compare: DMP-Warm
+    s1: *s1_paper_mpc
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: true, handover: restart, deadline_pace: 0.0, deadline_share: 0.0}
+  # the ablation ladder from DMP-MPC (paper) to DMP-MPC, one of our additions at a time
+  DMP-MPC-abl1:
+    label: DMP-MPC (paper) + escape
+    s1: {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: true}}
+    s2: {planner: mpc}
+    mc: *mc_paper
+  DMP-MPC-abl2:
+    label: DMP-MPC (paper) + escape + capture
+    s1: {teacher: mpc, stage: base, planner: {escape: true}}
+    s2: {planner: mpc}
+    mc: *mc_paper
+  DMP-MPC-abl3:
+    label: DMP-MPC (paper) + escape + capture + DAgger
+    s1: {teacher: mpc, stage: dagger1, planner: {escape: true}}
+    s2: {planner: mpc}
+    mc: *mc_paper
+  DMP-MPC-abl4:
+    label: DMP-MPC (paper) + escape + capture + DAgger + interleave
+    s1: {teacher: mpc, stage: dagger1, planner: {escape: true}}
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: false, handover: interleave, deadline_pace: 0.0, deadline_share: 0.0}
+
+# The ablation table (reports/tables/ablation.*): these configurations in this
+# order, each adding one change to the one before (the first is the paper's,
+# the last ours); the table names each step's change from the resolved settings.
+ablation: [DMP-MPC-paper, DMP-MPC-abl1, DMP-MPC-abl2, DMP-MPC-abl3, DMP-MPC-abl4, DMP-MPC]
 
 # Continual learning (paper §Continual learning, Table 4): the eval instances
 # shuffled once (seed) in `blocks` blocks; after each, S1 is relabelled in DAgger

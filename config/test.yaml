@@ -20,3 +20,17 @@ continual:
   epochs: 1
 evaluate:
   shards: 2
+# a shorter registry: the ablation's middle rungs dropped, and one configuration
+# that exists only in this overlay (the authors' gate), so the tests see that
+# an overlay's configuration is evaluated and tabled with no code change
+configurations:
+  DMP-MPC-abl1: null
+  DMP-MPC-abl2: null
+  DMP-MPC-abl3: null
+  DMP-MPC-abl4: null
+  DMP-CBF-Gate:
+    label: DMP-CBF-Gate
+    s1: {teacher: cbf, stage: dagger1}
+    s2: {planner: cbf}
+    mc: {mode: gate, warm: false, handover: restart}
+ablation: [DMP-MPC-paper, DMP-MPC]

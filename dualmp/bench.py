@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 
 from .scenario import read_instances
-from .solve import make_planner, solve_one
+from .rollout import solve_one
+from .solve import make_planner
 from .metrics import verify
 
 # Paper Table 3 (success %, mean planning ms) for the S2 rows.
@@ -229,9 +230,12 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     look at the eval split the tables report)."""
     import json
 
-    from .planners.dual import make_configuration
+    from .configurations import registry
 
     t0 = time.perf_counter()
+    reg = registry(cfg)
+    if args.arm not in reg or reg[args.arm].mc is None:
+        raise ValueError(f"--arm {args.arm!r} is not a dual configuration of the registry")
     variants = [json.loads(v) if isinstance(v, str) else dict(v) for v in (args.variants or DEFAULT_HANDOVER_VARIANTS)]
     fams = args.families or list(cfg["families"])
     stage = getattr(args, "stage", None) or "base"
@@ -239,11 +243,9 @@ def run_handover(args, cfg: dict, log=print) -> pd.DataFrame:
     for fam in fams:
         scs = read_instances(Path(args.instances_dir) / fam / f"{args.split or 'probe'}.parquet")[: args.n]
         paths = {t: str(Path(args.models_dir) / fam / t / f"{stage}.pt") for t in ("cbf", "mpc")}
-        planners = {"MPC": make_configuration("MPC", cfg, paths)}
-        for v in variants:
-            c = dict(cfg)
-            c["dual"] = {**cfg.get("dual", {}), **v}
-            planners[_variant_label(v)] = make_configuration(args.arm, c, paths)
+        planners = {"MPC": make_planner("MPC", cfg)}
+        for v in variants:  # the arm's registry entry with the variant's MC settings
+            planners[_variant_label(v)] = reg[args.arm].with_mc(**v).build(paths)
         planners["MPC"].prepare(scs[0].dt if scs else 0.075)
         for sc in scs:
             for label, p in planners.items():

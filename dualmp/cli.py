@@ -10,7 +10,7 @@ from . import config as cfgmod
 from .scenario import InstanceFileError
 
 
-PLANNER_CHOICES = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm", "DMP-CBF-Gate", "DMP-MPC-Gate", "DMP-Warm-Gate"]
+SINGLE_SYSTEMS = ("NN", "CBF", "MPC")  # one system with the config's defaults, when not a registry name
 
 
 class CLIError(Exception):
@@ -78,24 +78,39 @@ def _write_parquet(df, path: str) -> None:
     os.replace(tmp, path)
 
 
+def _build_planner(name: str, cfg: dict, model: str | None):
+    """The planner named ``name``: a configuration of the config's registry, else one of the
+    single systems (NN, CBF, MPC) with the config's default settings (the bootstrap
+    teachers and the continual-learning probes).  Returns (planner, settings hash)."""
+    from .configurations import ConfigurationError, registry
+    from .solve import make_planner
+
+    try:
+        reg = registry(cfg) if cfg.get("configurations") else {}
+        if name in reg:
+            return reg[name].build(model), reg[name].settings_hash
+        if name in SINGLE_SYSTEMS:
+            return make_planner(name, cfg, model), ""
+    except (ValueError, FileNotFoundError) as exc:  # ConfigurationError is a ValueError
+        raise CLIError(str(exc)) from None
+    known = ", ".join(list(reg) or SINGLE_SYSTEMS)
+    raise CLIError(f"unknown planner {name!r}: not a configuration of the registry ({known}) "
+                   f"nor one of {', '.join(SINGLE_SYSTEMS)}")
+
+
 def cmd_solve(a: argparse.Namespace) -> None:
-    from .planners.dual import make_configuration, solve_configuration_batch
+    from .solve import solve_batch
     from .torch_setup import single_thread
 
     single_thread()
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
+    planner, config_hash = _build_planner(a.planner, cfg, a.model)
     scenarios = _load_scenarios(a.instances, a.index, a.shard)
-    # --model is the S1 checkpoint of this configuration (NN, or a DMP arm's own teacher)
-    models = {"cbf": a.model, "mpc": a.model} if a.model else {}
-    try:
-        planner = make_configuration(a.planner, cfg, models)
-    except (ValueError, FileNotFoundError) as exc:
-        raise CLIError(str(exc)) from None
     if hasattr(planner, "prepare"):
         t = planner.prepare()
         _log(f"{a.planner}: one-off solver build {t:.2f} s (not charged to any instance)")
-    results, trajs, _ = solve_configuration_batch(planner, scenarios, float(timeout), a.planner, log=_log)
+    results, trajs, _ = solve_batch(planner, scenarios, float(timeout), a.planner, log=_log, config_hash=config_hash)
     _write_parquet(results, a.out)
     if a.trajectories:
         _write_parquet(trajs, a.trajectories)
@@ -126,11 +141,19 @@ def cmd_gather(a: argparse.Namespace) -> None:
 
 
 def cmd_tables(a: argparse.Namespace) -> None:
+    from .configurations import registry
+    from .reports.ablation import write_ablation
+    from .reports.table1 import write_table1
     from .reports.tables import build_tables
 
+    cfg = cfgmod.load(a.config)
     try:
-        paths = build_tables(Path(a.results_dir), Path(a.out), a.families, a.planners)
-    except FileNotFoundError as exc:
+        reg = registry(cfg)
+        paths = build_tables(Path(a.results_dir), Path(a.out), a.families, reg, a.planners)
+        paths += write_table1(reg, Path(a.out))
+        if cfg.get("ablation"):
+            paths += write_ablation(Path(a.results_dir), Path(a.out), a.families, reg, list(cfg["ablation"]))
+    except (FileNotFoundError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     _log(f"wrote {len(paths)} table files under {a.out}")
 
@@ -271,7 +294,8 @@ def cmd_probe_gather(a: argparse.Namespace) -> None:
 
 def cmd_table4(a: argparse.Namespace) -> None:
     """Table 4 and the continual-learning figures from the probe.parquet files."""
-    from .reports.continual import PROBE_COLUMNS, plot_continual, stage_names, table4, write_table4
+    from .reports.continual import (PROBE_COLUMNS, macro_deltas, plot_continual, stage_names, table4,
+                                    teacher_difference, write_table4)
     from .scenario import read_table
 
     stages = stage_names(a.blocks)
@@ -283,7 +307,11 @@ def cmd_table4(a: argparse.Namespace) -> None:
             raise CLIError(f"{path} lacks the stages {', '.join(missing)}")
         probes[(str(df["family"].iloc[0]), str(df["teacher"].iloc[0]))] = df
     t4 = table4(probes, stages)
-    paths = write_table4(t4, stages, a.out) + plot_continual(t4, stages, a.figures)
+    try:
+        td = teacher_difference(probes, stages)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    paths = write_table4(t4, stages, a.out, macro_deltas(probes, stages), td) + plot_continual(t4, stages, a.figures)
     _log(f"wrote {len(paths)} files: {', '.join(str(p) for p in paths)}")
 
 
@@ -333,8 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
     s.add_argument("--instances", required=True)
-    s.add_argument("--planner", required=True, choices=PLANNER_CHOICES,
-                   help="a Table-1 configuration (a -Gate suffix runs a DMP arm as the plain S1-then-S2 gate)")
+    s.add_argument("--planner", required=True,
+                   help="a configuration of the config's registry (NN, DMP-MPC, DMP-MPC-paper, ...), or one of "
+                        "NN / CBF / MPC alone with the config's default settings")
     s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
     s.add_argument("--index", type=int, help="solve only this instance")
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
@@ -352,10 +381,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--trajectories-out")
     s.set_defaults(func=cmd_gather)
 
-    s = sub.add_parser("tables", help="Tables 2, 3, 5 (Markdown, CSV, LaTeX) and the comparison with the paper")
+    s = sub.add_parser("tables", help="Tables 1, 2, 3, 5, the ablation (Markdown, CSV, LaTeX) and the comparison "
+                                      "with the paper")
     s.add_argument("--results-dir", default="data/results")
+    s.add_argument("--config", nargs="+", required=True, help="config file(s): the configuration registry")
     s.add_argument("--families", nargs="+", required=True)
-    s.add_argument("--planners", nargs="+", required=True)
+    s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
     s.add_argument("--out", default="reports/tables")
     s.set_defaults(func=cmd_tables)
 

@@ -229,12 +229,17 @@ SPARC_MINJERK: float = sparc(minimum_jerk_speed(2000, 1.0), fs=2000.0)
 @dataclass(frozen=True)
 class QualityScore:
     """Q and its components (each clipped to [1e-6, 1]); `path_ratio` is the
-    unclipped L_ref / L_goal and `sparc` the raw SPARC (NaN when undefined)."""
+    unclipped L_ref / L_goal and `sparc` the raw SPARC (NaN when undefined).
+    `q_authors` is Q with the authors' clearance term `eta_clear_authors` =
+    min(centre distance / r_body, 1), the bare centre distance instead of the
+    disc's gap (docs/deviations.md): kept so our Q compares with the paper's."""
 
     q: float
     eta_path: float
     eta_smooth: float
     eta_clear: float
+    q_authors: float
+    eta_clear_authors: float
     path_ratio: float
     sparc: float
     ref_length: float
@@ -295,16 +300,19 @@ def quality(
 
     r = float(scenario.body_radius)
     eta_clear = min(v.min_clearance / r, 1.0) if r > 0.0 else 1.0
+    eta_clear_authors = min((v.min_clearance + r) / r, 1.0) if r > 0.0 else 1.0
 
     e_path, e_smooth, e_clear = _clip_eta(ratio), _clip_eta(eta_smooth), _clip_eta(eta_clear)
+    e_clear_a = _clip_eta(eta_clear_authors)
     q = float((e_path * e_smooth * e_clear) ** (1.0 / 3.0))
-    return QualityScore(q, e_path, e_smooth, e_clear, float(ratio), float(sp), l_ref, src)
+    q_a = float((e_path * e_smooth * e_clear_a) ** (1.0 / 3.0))
+    return QualityScore(q, e_path, e_smooth, e_clear, q_a, e_clear_a, float(ratio), float(sp), l_ref, src)
 
 
 # ---------------------------------------------------------------- result rows
 ROLLOUT_COLUMNS = (
     "success", "reached_goal", "collision_free", "quality", "eta_path", "eta_smooth", "eta_clear",
-    "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "status", "error",
+    "quality_authors", "eta_clear_authors", "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "status", "error",
 )
 
 
@@ -339,6 +347,8 @@ def evaluate_rollout(scenario: Scenario, rollout, lambda_col: float = 5.0) -> di
         "eta_path": qs.eta_path if qs else nan,
         "eta_smooth": qs.eta_smooth if qs else nan,
         "eta_clear": qs.eta_clear if qs else nan,
+        "quality_authors": qs.q_authors if qs else nan,
+        "eta_clear_authors": qs.eta_clear_authors if qs else nan,
         "path_length": v.path_length,
         "min_clearance": v.min_clearance,
         "final_goal_error": v.final_goal_error,

@@ -7,53 +7,24 @@ step) with a hard SIGALRM backstop for a solver stuck inside one call.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
-import math
-import signal
-import threading
-import time
-import traceback
 from dataclasses import fields
-from typing import Any, Iterator
+import math
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .metrics import evaluate_rollout
-from .planners.base import Rollout
+from .metrics import ROLLOUT_COLUMNS, evaluate_rollout
+from .rollout import HARD_GRACE_S, PlanTimeout, Rollout, hard_timeout, solve_one  # noqa: F401  (re-exported)
 from .scenario import Scenario
 
 RESULT_COLUMNS = (
-    "instance_id", "family", "planner", "success", "reached_goal", "collision_free", "solved_by",
+    "instance_id", "family", "planner", "config_hash", "success", "reached_goal", "collision_free", "solved_by",
     "escalated", "runtime_ms", "s1_ms", "s2_ms", "quality", "eta_path", "eta_smooth", "eta_clear",
-    "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "confidence",
+    "quality_authors", "eta_clear_authors", "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "confidence",
     "difficulty", "status", "error",
 )
 TRAJECTORY_COLUMNS = ("instance_id", "planner", "source", "x", "y", "ux", "uy")
-HARD_GRACE_S = 5.0  # the SIGALRM backstop fires this long after the cooperative budget
-
-
-class PlanTimeout(Exception):
-    pass
-
-
-@contextmanager
-def hard_timeout(seconds: float) -> Iterator[None]:
-    """Raise PlanTimeout in the main thread after `seconds` (no-op off the main thread)."""
-    if seconds <= 0 or not math.isfinite(seconds) or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def _raise(signum, frame):
-        raise PlanTimeout(f"hard wall-clock limit of {seconds:g} s hit inside the solver")
-
-    old = signal.signal(signal.SIGALRM, _raise)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
 
 
 def _settings(cls, values: dict | None, where: str):
@@ -66,8 +37,11 @@ def _settings(cls, values: dict | None, where: str):
     return cls(**values)
 
 
-# NeuralPlanner options settable from config section s1.planner
-S1_PLANNER_KEYS = ("capture_radius", "escape", "progress_window", "progress_distance")
+# NeuralPlanner options settable from config (s1.planner, a configuration's s1.planner)
+# with NeuralPlanner's own defaults (tests/test_configurations.py keeps them equal),
+# here so that resolving the registry at DAG build does not import torch
+S1_PLANNER_DEFAULTS = {"capture_radius": 0.0, "escape": True, "progress_window": None, "progress_distance": 0.25}
+S1_PLANNER_KEYS = tuple(S1_PLANNER_DEFAULTS)
 
 
 def make_planner(name: str, cfg: dict | None = None, model: str | None = None):
@@ -99,37 +73,22 @@ def make_planner(name: str, cfg: dict | None = None, model: str | None = None):
     raise ValueError(f"unknown planner {name!r}; expected one of CBF, MPC, NN")
 
 
-def _failure_rollout(sc: Scenario, planner: str, status: str, error: str, wall: float) -> Rollout:
-    return Rollout(sc.start[None], np.zeros((0, 2)), status, planner, wall, {}, error)
+def result_row(sc: Scenario, ro: Rollout, planner: str, config_hash: str = "", dual: bool = False) -> dict:
+    """The result columns (docs/data.md) for one instance, strictly re-verified.
 
-
-def solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
-    """Plan one instance; every failure becomes a Rollout with status and reason."""
-    t0 = time.perf_counter()
-    name = getattr(planner, "name", type(planner).__name__)
-    try:
-        with hard_timeout(budget_s + HARD_GRACE_S):
-            ro = planner.plan(sc, budget_s=budget_s)
-    except PlanTimeout as exc:
-        return _failure_rollout(sc, name, "timeout", str(exc), time.perf_counter() - t0)
-    except Exception as exc:  # one bad instance must not stop the batch
-        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        return _failure_rollout(sc, name, "error", tb, time.perf_counter() - t0)
-    if not isinstance(ro, Rollout):
-        return _failure_rollout(sc, name, "error", f"planner returned {type(ro).__name__}, not a Rollout",
-                                time.perf_counter() - t0)
-    return ro
-
-
-def result_row(sc: Scenario, ro: Rollout, planner: str, extra: dict[str, Any] | None = None) -> dict:
-    """The result columns of DESIGN §7 for one instance (strictly re-verified)."""
+    A rollout carrying a metacognitive ``outcome`` (``DualOutcome``) gives the
+    dual columns from it: escalated = S2 was called, s1_ms / s2_ms the two
+    stages, runtime_ms their sum, confidence the S1 proposal's (what the MC
+    judged), and the MC's note appended to the error column.  ``dual`` without
+    an outcome (the hard timeout fired outside both systems) gets NaN for the
+    split rather than a made-up one.  success / solved_by / correctness always
+    come from the returned states.
+    """
     ev = evaluate_rollout(sc, ro)
     is_s1 = ro.source == "S1"
     row = {
-        "instance_id": sc.instance_id, "family": sc.family, "planner": planner,
-        **{k: ev[k] for k in ("success", "reached_goal", "collision_free", "quality", "eta_path",
-                              "eta_smooth", "eta_clear", "path_length", "min_clearance",
-                              "final_goal_error", "steps", "correctness", "status", "error")},
+        "instance_id": sc.instance_id, "family": sc.family, "planner": planner, "config_hash": config_hash,
+        **{k: ev[k] for k in ROLLOUT_COLUMNS},
         "solved_by": (ro.source if ev["success"] else "none"),
         "escalated": False,
         "runtime_ms": 1e3 * ro.wall_time_s,
@@ -138,7 +97,14 @@ def result_row(sc: Scenario, ro: Rollout, planner: str, extra: dict[str, Any] | 
         "confidence": float(ro.confidence),
         "difficulty": float(sc.difficulty),
     }
-    row.update(extra or {})
+    out = ro.outcome
+    if out is not None:
+        row.update(escalated=bool(out.escalated), s1_ms=float(out.s1_ms), s2_ms=float(out.s2_ms),
+                   runtime_ms=float(out.runtime_ms), confidence=float(out.s1_confidence))
+        if out.note:
+            row["error"] = "; ".join(v for v in (row["error"], out.note) if v)
+    elif dual:
+        row.update(s1_ms=math.nan, s2_ms=math.nan, confidence=math.nan)
     return {k: row[k] for k in RESULT_COLUMNS}
 
 
@@ -151,17 +117,17 @@ def trajectory_row(sc: Scenario, ro: Rollout, planner: str) -> dict:
 
 
 def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str | None = None,
-                log=None, row=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
+                log=None, config_hash: str = "") -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
     """Results and trajectories frames (one row each per instance) and the rollouts.
 
-    `row(sc, rollout, label) -> dict` builds the result row (default `result_row`;
-    the dual configurations pass one that fills the S1/S2 split)."""
+    ``config_hash`` ties every row to the registry entry that built the planner
+    (``configurations.Configuration.settings_hash``)."""
     label = label or getattr(planner, "name", "planner")
-    row = row or result_row
+    dual = callable(getattr(planner, "plan_with_outcome", None))
     rows, trajs, rollouts = [], [], []
     for sc in scenarios:
         ro = solve_one(planner, sc, budget_s)
-        r = row(sc, ro, label)
+        r = result_row(sc, ro, label, config_hash, dual)
         rows.append(r)
         trajs.append(trajectory_row(sc, ro, label))
         rollouts.append(ro)

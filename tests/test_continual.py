@@ -5,7 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dualmp.reports.continual import PROBE_COLUMNS, probe_frame, stage_names, table4, write_table4
+from dualmp.reports.continual import (PROBE_COLUMNS, macro_deltas, probe_frame, stage_names, table4,
+                                     teacher_difference, write_table4)
+from dualmp.reports.tables import N_BOOT, SEED
 
 
 def _stage(tmp_path, name, success, quality):
@@ -35,8 +37,38 @@ def test_probe_frame_and_table4_by_hand(tmp_path):
     assert r["Base_lo"] < 25.0 < r["Base_hi"] and r["n"] == 4
     paths = write_table4(t4, stages, tmp_path / "out")
     md = (tmp_path / "out/table4.md").read_text()
-    assert "| LS | CBF | 25.0 | 50.0 | 75.0 | +50.0 | +0.100 |" in md
+    assert "| LS | CBF | 25.0 | 50.0 | 75.0 | +50.0 [" in md
     assert {p.suffix for p in paths} == {".md", ".csv", ".tex"}
+    # the Δ interval: an independent loop over the same paired resamples (stream [SEED, 0])
+    last, base = np.array([1, 1, 1, 0]) * 100.0, np.array([1, 0, 0, 0]) * 100.0
+    idx = np.random.default_rng([SEED, 0]).integers(0, 4, size=(N_BOOT, 4))
+    boots = [last[i].mean() - base[i].mean() for i in idx]
+    assert (r["delta_lo"], r["delta_hi"]) == pytest.approx(tuple(np.percentile(boots, [2.5, 97.5])))
+    assert r["delta_lo"] <= 50.0 <= r["delta_hi"]
+
+
+def test_teacher_difference_by_hand(tmp_path):
+    stages = stage_names(1)
+    rows = []
+    # CBF-taught: 1/4 -> 3/4 (Δ +50); MPC-taught: 2/4 -> 2/4 (Δ 0), on the same 4 probe instances
+    for teacher, base, last in (("cbf", [1, 0, 0, 0], [1, 1, 1, 0]), ("mpc", [1, 1, 0, 0], [1, 1, 0, 0])):
+        for st, ok in (("Base", base), ("B0", last)):
+            for i, o in enumerate(ok):
+                rows.append({"stage": st, "instance_id": f"LS-probe-{i:04d}", "family": "LS", "teacher": teacher,
+                             "success": bool(o), "quality": 0.5 if o else np.nan, "runtime_ms": 1.0,
+                             "status": "reached"})
+    df = pd.DataFrame(rows)
+    probes = {("LS", t): df[df["teacher"] == t] for t in ("cbf", "mpc")}
+    td = teacher_difference(probes, stages).set_index("family")
+    assert td.loc["LS", "delta"] == pytest.approx(50.0) and td.loc["macro", "delta"] == pytest.approx(50.0)
+    assert td.loc["LS", "delta_lo"] <= 50.0 <= td.loc["LS", "delta_hi"]
+    m = macro_deltas(probes, stages).set_index("teacher")
+    assert m.loc["cbf", "delta"] == pytest.approx(50.0) and m.loc["mpc", "delta"] == pytest.approx(0.0)
+    assert m.loc["mpc", "delta_lo"] == m.loc["mpc", "delta_hi"] == 0.0  # no change on any instance
+    paths = write_table4(table4(probes, stages), stages, tmp_path, macro_deltas(probes, stages),
+                         teacher_difference(probes, stages))
+    assert (tmp_path / "table4_teachers.csv") in paths
+    assert "Does continual learning help the CBF-taught S1 more" in (tmp_path / "table4.md").read_text()
 
 
 def test_stages_must_cover_the_same_instances(tmp_path):

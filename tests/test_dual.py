@@ -11,9 +11,8 @@ import torch
 
 from dualmp.metrics import correctness, difficulty
 from dualmp.planners.base import Rollout
-from dualmp.planners.dual import (DualOutcome, DualPlanner, S2TimeModel, dual_result_row, make_configuration,
-                                  solve_configuration_batch)
-from dualmp.solve import RESULT_COLUMNS
+from dualmp.planners.dual import DualOutcome, DualPlanner, S2TimeModel
+from dualmp.solve import RESULT_COLUMNS, result_row, solve_batch
 
 from conftest import box_scenario
 
@@ -74,7 +73,7 @@ def test_verified_s1_is_accepted_without_calling_s2():
     assert out.s1_accepted and not out.escalated and not out.s2_skipped
     assert ro.source == "S1" and out.solved_by == "S1" and out.s2_ms == 0.0
     np.testing.assert_array_equal(ro.states, AROUND)
-    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    row = result_row(sc, ro, "DMP-MPC")
     assert list(row) == list(RESULT_COLUMNS)
     assert row["success"] and row["solved_by"] == "S1" and not row["escalated"]
     assert row["runtime_ms"] == row["s1_ms"] > 0 and row["s2_ms"] == 0.0
@@ -100,7 +99,7 @@ def test_rejected_s1_escalates_and_runtime_is_s1_plus_s2():
     assert ro.source == "S2" and out.solved_by == "S2" and ro.confidence == 1.0
     assert out.s1_ms >= 10 and out.s2_ms >= 30
     assert out.s1_correctness == pytest.approx(correctness(sc, THROUGH))
-    row = dual_result_row(sc, ro, None, "DMP-MPC")  # the outcome travels in ro.stats
+    row = result_row(sc, ro, "DMP-MPC")  # the outcome travels with the rollout
     assert row["success"] and row["solved_by"] == "S2" and row["escalated"]
     assert row["runtime_ms"] == pytest.approx(row["s1_ms"] + row["s2_ms"], abs=1e-9)
     assert ro.wall_time_s == pytest.approx(row["runtime_ms"] / 1e3)
@@ -116,7 +115,7 @@ def test_failed_s2_falls_back_to_the_more_correct_s1_proposal():
     np.testing.assert_array_equal(ro.states, HALFWAY)
     assert ro.source == "S1" and out.correctness == pytest.approx(c_s1)
     assert "returned the S1 proposal" in out.note
-    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    row = result_row(sc, ro, "DMP-MPC")
     assert not row["success"] and row["solved_by"] == "none" and "returned the S1 proposal" in row["error"]
     assert row["correctness"] == pytest.approx(c_s1)
 
@@ -152,7 +151,7 @@ def test_budget_skip_uses_the_learned_s2_time():
     assert out.s2_estimate_s >= 0.2 and 0 < out.remaining_s < 0.05
     assert "expected S2 time" in out.skip_reason and "S2 skipped" in out.note
     assert ro.source == "S1" and out.s2_ms == 0.0 and out.returned == "S1"
-    row = dual_result_row(sc, ro, out, "DMP-MPC")
+    row = result_row(sc, ro, "DMP-MPC")
     assert not row["escalated"] and "S2 skipped" in row["error"]
     # a generous budget still escalates, and another family has no data yet
     assert dp.plan_with_outcome(sc, 60.0)[1].escalated
@@ -206,10 +205,11 @@ def test_seeding_time_models_from_result_rows():
     assert n == 1 and dp.time_model("T").estimate(2.0) == pytest.approx(3.0)
 
 
-def test_outcome_round_trips_through_rollout_stats():
+def test_outcome_travels_typed_with_the_rollout():
     sc = scenario()
     ro, out = DualPlanner(s1(), Scripted("MPC", AROUND, "reached")).plan_with_outcome(sc)
-    assert DualOutcome.from_rollout(ro) == out
+    assert isinstance(ro.outcome, DualOutcome) and ro.outcome is out
+    assert "dual" not in ro.stats
     assert ro.stats["s1"] == {"who": "NN"} and ro.stats["s2"] == {"who": "MPC"}
 
 
@@ -235,34 +235,6 @@ def checkpoint(tmp_path_factory):
     return p
 
 
-def test_make_configuration_builds_the_six_planners(checkpoint):
-    from dualmp.planners.cbf import CBFPlanner
-    from dualmp.planners.mpc import MPCPlanner
-    from dualmp.planners.neural import NeuralPlanner
-
-    paths = {"cbf": checkpoint, "mpc": checkpoint}
-    assert isinstance(make_configuration("NN", {}, paths), NeuralPlanner)
-    assert isinstance(make_configuration("CBF", {}, {}), CBFPlanner)
-    assert isinstance(make_configuration("MPC", {}, {}), MPCPlanner)
-    for name, s2cls, warm in (("DMP-CBF", CBFPlanner, False), ("DMP-MPC", MPCPlanner, False),
-                              ("DMP-Warm", MPCPlanner, True)):
-        p = make_configuration(name, {}, paths)
-        assert isinstance(p, DualPlanner) and p.name == name and p.mode == "mc" and p.warm == warm
-        assert isinstance(p.s1, NeuralPlanner) and isinstance(p.s2, s2cls)
-        assert p.handover == "interleave" and p.progress_window == 80  # DualSettings defaults
-    g = make_configuration("DMP-CBF-Gate", {"dual": {"threshold": 0.5}}, paths)
-    assert g.mode == "gate" and g.threshold == 0.5 and g.name == "DMP-CBF-Gate"
-    assert g.handover == "restart"  # the authors' runner never interleaves
-    r = make_configuration("DMP-MPC", {"dual": {"handover": "restart"}}, paths)
-    assert r.handover == "restart"
-    with pytest.raises(ValueError, match="model_paths\\['mpc'\\]"):
-        make_configuration("DMP-Warm", {}, {"cbf": checkpoint})
-    with pytest.raises(ValueError, match="unknown configuration"):
-        make_configuration("DMP-RRT", {}, paths)
-    with pytest.raises(ValueError, match="dual.bogus"):
-        make_configuration("DMP-CBF", {"dual": {"bogus": 1}}, paths)
-
-
 def test_real_s1_and_cbf_end_to_end(checkpoint):
     """An untrained S1 + the CBF S2 through the batch layer: rows agree with the
     returned trajectories (source, success, timing identity)."""
@@ -273,8 +245,11 @@ def test_real_s1_and_cbf_end_to_end(checkpoint):
         sc = bs(box)
         sc.instance_id, sc.family, sc.difficulty = f"T-eval-{i:04d}", "T", difficulty(sc)
         scs.append(sc)
-    dp = make_configuration("DMP-CBF", {}, {"cbf": checkpoint})
-    res, traj, ros = solve_configuration_batch(dp, scs, 20.0)
+    from dualmp.planners.neural import NeuralPlanner
+    from dualmp.planners.cbf import CBFPlanner
+
+    dp = DualPlanner(NeuralPlanner(checkpoint), CBFPlanner(), name="DMP-CBF")
+    res, traj, ros = solve_batch(dp, scs, 20.0)
     assert list(res.columns) == list(RESULT_COLUMNS) and len(res) == len(traj) == 2
     for (_, r), (_, t), ro in zip(res.iterrows(), traj.iterrows(), ros):
         assert t["source"] == ro.source

@@ -8,12 +8,22 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dualmp.reports.tables import (PAPER_TABLE2, PAPER_TABLE3, bootstrap_ci, build_tables, macro_bootstrap_ci,
-                                   wilson_interval)
+from dualmp.configurations import registry
+from dualmp.reports.tables import (N_BOOT, PAPER_TABLE2, PAPER_TABLE3, SEED, bootstrap_ci, build_tables,
+                                   macro_bootstrap_ci, wilson_interval)
 from dualmp.solve import RESULT_COLUMNS
 
-PLANNERS = ["CBF", "DMP-MPC", "DMP-Warm"]
+PLANNERS = ["CBF", "MPC", "DMP-MPC", "DMP-Warm"]
 FAMILIES = ["A", "B"]
+_MC = {"mode": "mc", "handover": "restart"}
+REG = registry({"configurations": {
+    "CBF": {"label": "CBF", "compare": "CBF", "s2": {"planner": "cbf"}},
+    "MPC": {"label": "MPC", "compare": "MPC", "s2": {"planner": "mpc"}},
+    "DMP-MPC": {"label": "DMP-MPC", "compare": "DMP-MPC", "s1": {"teacher": "mpc", "stage": "base"},
+                "s2": {"planner": "mpc"}, "mc": {**_MC, "warm": False}},
+    "DMP-Warm": {"label": "DMP-Warm (ours)", "compare": "DMP-Warm", "s1": {"teacher": "mpc", "stage": "base"},
+                 "s2": {"planner": "mpc"}, "mc": {**_MC, "warm": True}},
+}})
 
 
 def frame(family: str, planner: str, success, runtime_ms, quality, solved_by, escalated=None, s2_ms=None):
@@ -22,7 +32,8 @@ def frame(family: str, planner: str, success, runtime_ms, quality, solved_by, es
     d.update({
         "instance_id": [f"{family}-eval-{i:04d}" for i in range(n)], "family": [family] * n,
         "planner": [planner] * n, "success": list(success), "runtime_ms": list(map(float, runtime_ms)),
-        "quality": list(map(float, quality)), "solved_by": list(solved_by),
+        "quality": list(map(float, quality)), "quality_authors": [min(1.0, q + 0.1) for q in map(float, quality)],
+        "solved_by": list(solved_by),
         "escalated": list(escalated if escalated is not None else [False] * n),
         "s2_ms": list(map(float, s2_ms if s2_ms is not None else [0.0] * n)),
         "status": ["reached" if s else "collided" for s in success], "error": [""] * n,
@@ -47,6 +58,10 @@ def synthetic() -> dict:
     sB = [T, F] * 5
     f["B", "CBF"] = frame("B", "CBF", sB, [200] * 10, [0.9 if s else 0.0 for s in sB],
                           ["S2" if s else "none" for s in sB], [T] * 10, [200] * 10)
+    # MPC: A 10/10 at 2000 ms each, B 9/10 at 100 ms (the S2 partner of both DMP arms)
+    f["A", "MPC"] = frame("A", "MPC", [T] * 10, [2000] * 10, [0.8] * 10, ["S2"] * 10, [T] * 10, [2000] * 10)
+    f["B", "MPC"] = frame("B", "MPC", [T] * 9 + [F], [100] * 10, [0.8] * 9 + [0], ["S2"] * 9 + ["none"], [T] * 10,
+                          [100] * 10)
     # DMP-MPC / DMP-Warm. A: S1 solves i0..i5; i6..i9 escalated (cold), i5..i8 escalated (warm).
     f["A", "DMP-MPC"] = frame("A", "DMP-MPC", [T] * 9 + [F], [5] * 6 + [1005, 2005, 3005, 4005], [0.5] * 10,
                               ["S1"] * 6 + ["S2"] * 3 + ["none"], [F] * 6 + [T] * 4, [0] * 6 + [1000, 2000, 3000, 4000])
@@ -62,7 +77,7 @@ def synthetic() -> dict:
 @pytest.fixture()
 def built(tmp_path):
     write_results(tmp_path / "results", synthetic())
-    paths = build_tables(tmp_path / "results", tmp_path / "tables", FAMILIES, PLANNERS)
+    paths = build_tables(tmp_path / "results", tmp_path / "tables", FAMILIES, REG)
     return tmp_path / "tables", paths
 
 
@@ -106,7 +121,8 @@ def test_macro_bootstrap_contains_the_macro_average():
 def test_files_exist_and_parse(built):
     out, paths = built
     names = sorted(p.name for p in paths)
-    assert names == sorted([f"table{t}.{e}" for t in (2, 3, 5) for e in ("md", "csv", "tex")] + ["comparison.md"])
+    assert names == sorted([f"table{t}.{e}" for t in (2, 3, 5) for e in ("md", "csv", "tex")]
+                           + ["comparison.md", "table2_versus_s2.csv"])
     for p in paths:
         assert p.is_file() and p.stat().st_size > 0
     for t in (2, 3, 5):
@@ -116,8 +132,9 @@ def test_files_exist_and_parse(built):
         rows = [l for l in tex.splitlines() if l.endswith("\\\\") and "multicolumn" not in l]
         assert len({l.count("&") for l in rows}) == 1  # every row has the header's column count
         md = (out / f"table{t}.md").read_text()
-        table_lines = [l for l in md.splitlines() if l.startswith("|")]
-        assert len({l.count("|") for l in table_lines}) == 1
+        for block in re.split(r"\n(?!\|)[^\n]*\n", md):  # each Markdown table: consecutive '|' lines
+            table_lines = [l for l in block.splitlines() if l.startswith("|")]
+            assert len({l.count("|") for l in table_lines}) <= 1
 
 
 def test_table2_equals_hand_computation(built):
@@ -137,8 +154,45 @@ def test_table2_equals_hand_computation(built):
     for _, r in t2.iterrows():
         for k in ("success_pct", "rt_mean_ms", "rt_p90_ms", "q_mean", "q_p90", "s2_solves"):
             assert r[f"{k}_lo"] <= r[k] + 1e-9 and r[k] <= r[f"{k}_hi"] + 1e-9, (r.name, k)
+    assert cbf["q_authors_mean"] == pytest.approx((np.mean([min(1, 0.1 * (i + 1) + 0.1) for i in range(8)]) + 1.0) / 2)
     md = (out / "table2.md").read_text()
-    assert "| CBF | 65.0 [" in md
+    assert "| CBF | 65.0 [" in md and "| DMP-Warm (ours) |" in md  # rows carry the registry's labels
+
+
+def _hand_paired(pairs, combine):
+    """An independent loop over the resamples: family k's instances drawn with the
+    stream default_rng([SEED, k]), the same draw for both planners."""
+    boots = []
+    draws = [np.random.default_rng([SEED, k]).integers(0, len(a), size=(N_BOOT, len(a))) for k, (a, _) in
+             enumerate(pairs)]
+    for r in range(N_BOOT):
+        ma = [float(np.mean(a[d[r]])) for (a, _), d in zip(pairs, draws)]
+        mb = [float(np.mean(b[d[r]])) for (_, b), d in zip(pairs, draws)]
+        boots.append(combine(ma, mb))
+    return np.percentile(boots, [2.5, 97.5])
+
+
+def test_runtime_ratio_and_success_difference_equal_hand_computation(built):
+    out, _ = built
+    f = synthetic()
+    v = pd.read_csv(out / "table2_versus_s2.csv").set_index(["planner", "versus", "family"])
+    rt = [(f[fam, "DMP-MPC"]["runtime_ms"].to_numpy(float), f[fam, "MPC"]["runtime_ms"].to_numpy(float))
+          for fam in FAMILIES]
+    ok = [(100.0 * f[fam, "DMP-MPC"]["success"].to_numpy(float), 100.0 * f[fam, "MPC"]["success"].to_numpy(float))
+          for fam in FAMILIES]
+    macro = v.loc[("DMP-MPC", "MPC", "macro")]
+    ratio = np.mean([a.mean() for a, _ in rt]) / np.mean([b.mean() for _, b in rt])
+    assert macro["ratio"] == pytest.approx(ratio)
+    lo, hi = _hand_paired(rt, lambda ma, mb: np.mean(ma) / np.mean(mb))
+    assert (macro["ratio_lo"], macro["ratio_hi"]) == pytest.approx((lo, hi))
+    assert macro["success_diff"] == pytest.approx(np.mean([a.mean() - b.mean() for a, b in ok]))  # (-10 + 10) / 2
+    lo, hi = _hand_paired(ok, lambda ma, mb: np.mean(np.subtract(ma, mb)))
+    assert (macro["success_diff_lo"], macro["success_diff_hi"]) == pytest.approx((lo, hi))
+    a = v.loc[("DMP-MPC", "MPC", "A")]
+    assert a["ratio"] == pytest.approx(rt[0][0].mean() / 2000.0) and a["success_diff"] == pytest.approx(-10.0)
+    assert ("DMP-Warm", "MPC", "B") in v.index and ("CBF", "MPC", "macro") not in v.index
+    md = (out / "table2.md").read_text()
+    assert "## Against System-2 alone" in md
 
 
 def test_table3_equals_hand_computation(built):
@@ -158,6 +212,7 @@ def test_table3_equals_hand_computation(built):
 def test_table5_equals_hand_computation(built):
     out, _ = built
     t5 = pd.read_csv(out / "table5.csv").set_index("family")
+    assert set(t5["cold"]) == {"DMP-MPC"} and set(t5["warm"]) == {"DMP-Warm"}  # the pair, from the registry
     a = t5.loc["A"]  # escalated by both: i6, i7, i8
     assert a["n"] == 3
     assert a["cold_s"] == pytest.approx(np.mean([1.0, 2.0, 3.0]))
@@ -172,7 +227,10 @@ def test_comparison_lists_the_paper_numbers(built):
     out, _ = built
     text = (out / "comparison.md").read_text()
     assert "published numbers" in text and "Families differ" in text
-    assert "| CBF | Succ. (%) | 65.0 [" in text and f"| {PAPER_TABLE2['CBF']['success_pct']:g} | -17.0 |" in text
+    assert "| CBF | CBF | Succ. (%) | 65.0 [" in text and f"| {PAPER_TABLE2['CBF']['success_pct']:g} | -17.0 |" in text
+    paper_ratio = PAPER_TABLE2["DMP-MPC"]["rt_mean_ms"] / PAPER_TABLE2["MPC"]["rt_mean_ms"]
+    assert f"| {paper_ratio:g} |" in text  # the paper's runtime ratio beside ours
+    assert "Mean Q (authors' η_clear)" in text
     paper_ls = PAPER_TABLE3["success_pct"]["CBF"]["LS"]
     assert paper_ls == 96.0  # typed from the paper (Table 3)
     assert "| LS | Cold (s) |" not in text  # our families are A and B: no paper row to invent
@@ -183,7 +241,7 @@ def test_missing_file_is_named(tmp_path):
     del f["B", "DMP-Warm"]
     write_results(tmp_path, f)
     with pytest.raises(FileNotFoundError, match=re.escape(str(tmp_path / "B" / "DMP-Warm.parquet"))):
-        build_tables(tmp_path, tmp_path / "out", FAMILIES, PLANNERS)
+        build_tables(tmp_path, tmp_path / "out", FAMILIES, REG)
 
 
 def test_inconsistent_instance_sets_are_rejected(tmp_path):
@@ -191,7 +249,7 @@ def test_inconsistent_instance_sets_are_rejected(tmp_path):
     f["A", "CBF"] = f["A", "CBF"].iloc[:9]
     write_results(tmp_path, f)
     with pytest.raises(ValueError, match="same instances"):
-        build_tables(tmp_path, tmp_path / "out", FAMILIES, PLANNERS)
+        build_tables(tmp_path, tmp_path / "out", FAMILIES, REG)
 
 
 def test_duplicate_rows_are_rejected(tmp_path):
@@ -199,10 +257,33 @@ def test_duplicate_rows_are_rejected(tmp_path):
     f["A", "CBF"] = pd.concat([f["A", "CBF"], f["A", "CBF"].iloc[:1]])
     write_results(tmp_path, f)
     with pytest.raises(ValueError, match="more than once"):
-        build_tables(tmp_path, tmp_path / "out", FAMILIES, PLANNERS)
+        build_tables(tmp_path, tmp_path / "out", FAMILIES, REG)
 
 
 def test_table5_only_with_both_mpc_arms(tmp_path):
     write_results(tmp_path / "r", synthetic())
-    names = {p.name for p in build_tables(tmp_path / "r", tmp_path / "o", FAMILIES, ["CBF", "DMP-MPC"])}
+    names = {p.name for p in build_tables(tmp_path / "r", tmp_path / "o", FAMILIES, REG, ["CBF", "DMP-MPC"])}
     assert "table5.csv" not in names and "table2.csv" in names
+
+
+def test_table1_and_ablation_from_the_registry(tmp_path):
+    from dualmp.reports.ablation import write_ablation
+    from dualmp.reports.table1 import write_table1
+
+    write_results(tmp_path / "r", synthetic())
+    t1 = pd.read_csv(write_table1(REG, tmp_path / "o")[1]).set_index("name")
+    assert list(t1.index) == list(REG) and t1.loc["DMP-Warm", "label"] == "DMP-Warm (ours)"
+    assert "S1 warm start" in t1.loc["DMP-Warm", "System-2"] and t1.loc["CBF", "System-1"] == "—"
+    assert t1.loc["MPC", "config_hash"] == REG["MPC"].settings_hash
+    paths = write_ablation(tmp_path / "r", tmp_path / "o", FAMILIES, REG, ["DMP-MPC", "DMP-Warm"])
+    ab = pd.read_csv(paths[1]).set_index(["planner", "family"])
+    assert ab.loc[("DMP-Warm", "macro"), "change"] == "mc.warm: False → True"  # read off the settings
+    f = synthetic()
+    d = np.mean([100 * (f[k, "DMP-Warm"]["success"].mean() - f[k, "DMP-MPC"]["success"].mean()) for k in FAMILIES])
+    assert ab.loc[("DMP-Warm", "macro"), "d_success"] == pytest.approx(d)  # (-10 + 0) / 2
+    assert ab.loc[("DMP-MPC", "A"), "success_pct"] == pytest.approx(90.0)
+    r = ab.loc[("DMP-Warm", "A")]
+    assert r["rt_ratio"] == pytest.approx(f["A", "DMP-Warm"]["runtime_ms"].mean() / f["A", "DMP-MPC"]["runtime_ms"].mean())
+    assert r["rt_ratio_lo"] <= r["rt_ratio"] <= r["rt_ratio_hi"]
+    with pytest.raises(ValueError, match="NOPE"):
+        write_ablation(tmp_path / "r", tmp_path / "o", FAMILIES, REG, ["DMP-MPC", "NOPE"])

@@ -1,6 +1,7 @@
 """End-to-end: the Snakemake workflow on config/test.yaml in a temporary directory."""
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -47,30 +48,59 @@ def test_instances_stage_end_to_end(tmp_path, root, test_cfg):
     assert "output: data/instances/BT/eval.parquet" in dry and "output: data/instances/LS/" not in dry
 
 
-def test_dry_run_all_and_bad_config(tmp_path, root):
+def test_dry_run_all_and_bad_config(tmp_path, root, test_cfg):
+    from dualmp.configurations import registry
+
     _copy_workflow(root, tmp_path)
-    _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml")
+    dry = _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml").stdout
+    # the workflow evaluates exactly the registry's configurations
+    planners = set(re.findall(r"data/results/[A-Z]+/([A-Za-z0-9-]+)\.parquet", dry))
+    assert planners == set(registry(test_cfg))
     bad = tmp_path / "config/bad.yaml"
     bad.write_text("families: [LS, XX]\n")
     proc = _snake(tmp_path, "-n", "all", "--configfile", "config/bad.yaml", check=False)
     assert proc.returncode != 0
     assert "XX" in proc.stdout + proc.stderr
+    # a bad registry entry fails at DAG build, naming the configuration and the field
+    for text, field in (("configurations:\n  MY-ARM: {label: X, s1: {teacher: cbf, stage: dagger9}}\n", "s1.stage"),
+                        ("configurations:\n  MY-ARM: {label: X, s1: {teacher: cbf, stage: base}, "
+                         "s2: {planner: cbf}, mc: {mode: mc, warm: false}}\n", "mc.handover"),
+                        ("configurations:\n  MY-ARM: {s2: {planner: cbf}}\n", "label")):
+        bad.write_text(text)
+        proc = _snake(tmp_path, "-n", "all", "--configfile", "config/test.yaml", "config/bad.yaml", check=False)
+        out = proc.stdout + proc.stderr
+        assert proc.returncode != 0 and "MY-ARM" in out and field in out, out[-1500:]
 
 
 @pytest.mark.slow
 def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
-    """`snakemake all` on the tiny config (two families to keep CI short): tables with
-    six planner rows, and every result file covering its eval instances exactly once."""
+    """`snakemake all` on the tiny config (two families to keep CI short): tables with a
+    row per registry configuration (the paper profile's beside ours, and one defined only
+    in an overlay), and every result file covering its eval instances exactly once."""
+    from dualmp import config as cfgmod
+    from dualmp.configurations import registry
+
     _copy_workflow(root, tmp_path)
     over = tmp_path / "config/ci.yaml"
-    over.write_text("families: [LS, BT]\ns2: {bootstrap_shards: 1}\n")
+    over.write_text("families: [LS, BT]\ns2: {bootstrap_shards: 1}\n"
+                    "configurations:\n  CI-ONLY:\n    label: CBF (overlay only)\n    s2: {planner: cbf, settings: "
+                    "{margin: 0.15}}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
-    planners = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm"]
+    reg = registry(cfgmod.load([tmp_path / "config/config.yaml", tmp_path / "config/test.yaml", over]))
+    planners = list(reg)
+    assert {"NN-paper", "DMP-MPC-paper", "DMP-Warm-paper", "CI-ONLY", "DMP-CBF-Gate"} <= set(planners)
     t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")
-    assert sorted(t2.iloc[:, 0]) == sorted(planners) or sorted(t2["planner"]) == sorted(planners)
-    for name in ("table2", "table3", "table5"):
+    assert list(t2["planner"]) == planners and list(t2["label"]) == [c.label for c in reg.values()]
+    for name in ("table1", "table2", "table3", "table5", "ablation"):
         for ext in ("md", "csv", "tex"):
             assert (tmp_path / f"reports/tables/{name}.{ext}").stat().st_size > 0
+    assert "| CBF (overlay only) |" in (tmp_path / "reports/tables/table2.md").read_text()
+    t5 = pd.read_csv(tmp_path / "reports/tables/table5.csv")
+    assert set(zip(t5["cold"], t5["warm"])) == {("DMP-MPC", "DMP-Warm"), ("DMP-MPC-paper", "DMP-Warm-paper")}
+    ab = pd.read_csv(tmp_path / "reports/tables/ablation.csv")
+    assert list(dict.fromkeys(ab["planner"])) == list(test_cfg["ablation"])
+    t1 = pd.read_csv(tmp_path / "reports/tables/table1.csv").set_index("name")
+    assert list(t1.index) == planners
     assert (tmp_path / "reports/tables/comparison.md").exists()
     # the configured DAgger round: one summary row per train instance, a fine-tuned model
     # per (family, teacher), and that model is the one the S1 configurations evaluate
@@ -91,7 +121,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
             res = pd.read_parquet(tmp_path / f"data/results/{fam}/{p}.parquet")
             trj = pd.read_parquet(tmp_path / f"data/trajectories/{fam}/{p}.parquet")
             assert list(res["instance_id"]) == ids and list(trj["instance_id"]) == ids
-            assert (res["planner"] == p).all()
+            assert (res["planner"] == p).all() and (res["config_hash"] == reg[p].settings_hash).all()
             assert set(RESULT_COLUMNS) <= set(res.columns)
             # every success recorded passes the strict check again
             scs = {s.instance_id: s for s in read_instances(tmp_path / f"data/instances/{fam}/eval.parquet")}

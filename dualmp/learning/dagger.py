@@ -79,7 +79,7 @@ def relabel(sc: Scenario, states: np.ndarray, teacher, settings: DaggerSettings,
 
     Returns the demonstration frames of the successful solutions and a summary
     of the attempts (failures are counted, with their reasons, never raised)."""
-    from ..solve import solve_one
+    from ..rollout import solve_one
 
     xs = np.asarray(states, dtype=float).reshape(-1, 2)
     last_ok = verified_prefix(sc, xs)
@@ -105,7 +105,7 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
     """Roll S1 out on every scenario and relabel the rejected ones.
 
     Returns (DAgger rows with DAGGER_COLUMNS, one summary row per scenario)."""
-    from ..solve import solve_one
+    from ..rollout import solve_one
 
     frames, summary = [], []
     for sc in scenarios:

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..dynamics import drift_np
-from ..planners.base import InfeasibleStep, Rollout
+from ..rollout import InfeasibleStep, Rollout
 from ..routing import arc_lengths, guidance_route, point_at, project
 from ..scenario import Scenario
 

@@ -1,13 +1,14 @@
-"""The Planner protocol, the Rollout record and the shared closed loop.
+"""The shared closed loop of the feedback planners.
 
-Every planner (S1, S2 or Dual) returns a Rollout.  Feedback planners (CBF,
+Every planner (S1, S2 or Dual) returns a ``Rollout`` (``dualmp.rollout``,
+re-exported here).  Feedback planners (CBF,
 MPC, the neural policy) implement a per-step `Controller`; `run_closed_loop`
 executes it under the true dynamics so that all of them stop, time out and
 report status the same way.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import time
 from typing import Protocol
 
@@ -15,41 +16,8 @@ import numpy as np
 
 from ..dynamics import step_np
 from ..geometry import in_bounds, min_signed_distance, path_clearance
+from ..rollout import STATUSES, InfeasibleStep, Planner, Rollout  # noqa: F401  (re-exported)
 from ..scenario import Scenario
-
-STATUSES = ("reached", "collided", "timeout", "stalled", "infeasible", "error")
-
-
-@dataclass
-class Rollout:
-    """An executed trajectory and how it ended."""
-
-    states: np.ndarray  # (T+1, 2)
-    controls: np.ndarray  # (T, 2)
-    status: str
-    solver: str
-    wall_time_s: float = 0.0
-    stats: dict = field(default_factory=dict)
-    error: str = ""
-    source: str = "S2"  # "S1" or "S2": which system produced the trajectory
-    confidence: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.status not in STATUSES:
-            raise ValueError(f"unknown rollout status {self.status!r}")
-        self.states = np.asarray(self.states, dtype=float).reshape(-1, 2)
-        self.controls = np.asarray(self.controls, dtype=float).reshape(-1, 2)
-
-    @property
-    def steps(self) -> int:
-        return len(self.controls)
-
-
-class Planner(Protocol):
-    name: str
-
-    def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
-        ...
 
 
 class Controller(Protocol):
@@ -61,10 +29,6 @@ class Controller(Protocol):
     def control(self, state: np.ndarray, t: int) -> np.ndarray:
         """The control to apply at step t; may raise InfeasibleStep."""
         ...
-
-
-class InfeasibleStep(RuntimeError):
-    """The controller found no admissible control at this state."""
 
 
 @dataclass

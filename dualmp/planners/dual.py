@@ -37,14 +37,13 @@ import pandas as pd
 
 from ..metrics import correctness, verify
 from ..scenario import Scenario
+from ..rollout import Rollout
 from ..routing import guidance_route
-from .base import Rollout
 from .handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
                        residual_scenario, verified_prefix)
 
 MODES = ("mc", "gate")
 HANDOVERS = ("restart", "interleave")
-CONFIGURATIONS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")
 GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
 
 
@@ -138,15 +137,6 @@ class DualOutcome:
         d["runtime_ms"] = self.runtime_ms
         return d
 
-    @classmethod
-    def from_rollout(cls, rollout: Rollout) -> "DualOutcome | None":
-        """The outcome a DualPlanner stored in ``rollout.stats['dual']`` (None if absent)."""
-        d = (rollout.stats or {}).get("dual")
-        if not isinstance(d, dict):
-            return None
-        names = {f for f in cls.__dataclass_fields__}
-        return cls(**{k: v for k, v in d.items() if k in names})
-
 
 @dataclass
 class DualSettings:
@@ -197,9 +187,11 @@ class DualPlanner:
     """S1 + S2 under the metacognitive controller (Planner protocol).
 
     ``plan()`` returns the chosen Rollout (source = the system that produced
-    it; wall time = s1 + s2; ``stats['dual']`` = the DualOutcome as a dict,
+    it; wall time = s1 + s2; ``outcome`` = the typed DualOutcome,
     ``stats['s1']`` / ``stats['s2']`` the systems' own statistics);
     ``plan_with_outcome()`` also returns the DualOutcome itself.
+    Configurations by name (NN, DMP-MPC, DMP-MPC-paper, ...) are built from
+    the config's registry by ``dualmp.configurations``.
     """
 
     def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
@@ -529,93 +521,9 @@ class DualPlanner:
         out.returned, out.correctness = system, corr
         out.solved_by = system if ok else "none"
         s1_ro, s2_ro = (chosen, other) if system == "S1" else (other, chosen)
-        stats = {"dual": out.as_dict(), "s1": dict(s1_ro.stats) if s1_ro is not None else {},
+        stats = {"s1": dict(s1_ro.stats) if s1_ro is not None else {},
                  "s2": dict(s2_ro.stats) if s2_ro is not None else {}}
         ro = replace(chosen, source=system, wall_time_s=out.runtime_ms / 1e3, stats=stats,
-                     confidence=(out.s1_confidence if system == "S1" else 1.0))
+                     confidence=(out.s1_confidence if system == "S1" else 1.0), outcome=out)
         self.last_outcome = out
         return ro, out
-
-
-# ---------------------------------------------------------------- configurations
-def make_configuration(name: str, cfg: dict | None = None, model_paths: dict[str, Any] | None = None,
-                       nn_teacher: str = "cbf") -> Any:
-    """A Table-1 planner by name: NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm (append
-    ``-Gate`` to a DMP name for the plain S1→S2 gate).
-
-    ``model_paths`` maps teacher ('cbf' / 'mpc') to the family's S1 checkpoint;
-    each DMP arm's S1 is taught by its own S2 (paper §Training Protocol), and NN
-    is the ``nn_teacher``-taught policy.  MC parameters come from ``cfg['dual']``
-    (DualSettings fields)."""
-    from ..solve import _settings, make_planner
-
-    cfg = cfg or {}
-    paths = {str(k).lower(): v for k, v in (model_paths or {}).items()}
-
-    def model(teacher: str) -> Any:
-        if not paths.get(teacher):
-            raise ValueError(f"planner {name} needs an S1 checkpoint taught by {teacher.upper()} "
-                             f"(model_paths['{teacher}']); got keys {sorted(paths)}")
-        return paths[teacher]
-
-    if name in ("CBF", "MPC"):
-        return make_planner(name, cfg)
-    if name == "NN":
-        return make_planner("NN", cfg, model(nn_teacher))
-    base, mode = (name[: -len(GATE_SUFFIX)], "gate") if name.endswith(GATE_SUFFIX) else (name, "mc")
-    arms = {"DMP-CBF": ("cbf", "CBF", False), "DMP-MPC": ("mpc", "MPC", False), "DMP-Warm": ("mpc", "MPC", True)}
-    if base not in arms:
-        raise ValueError(f"unknown configuration {name!r}; expected one of {', '.join(CONFIGURATIONS)} "
-                         f"(DMP names may end in {GATE_SUFFIX})")
-    teacher, s2name, warm = arms[base]
-    ds = _settings(DualSettings, cfg.get("dual"), "dual")
-    s1 = make_planner("NN", cfg, model(teacher))
-    s2 = make_planner(s2name, cfg)
-    return DualPlanner(s1, s2, mode=mode, warm=warm, name=name, **asdict(ds))
-
-
-# ---------------------------------------------------------------- result rows
-def dual_result_row(sc: Scenario, rollout: Rollout, outcome: DualOutcome | None = None,
-                    planner_name: str | None = None) -> dict:
-    """The result row of DESIGN §7 for any planner's rollout.
-
-    With a DualOutcome (given, or stored by DualPlanner in ``rollout.stats``):
-    escalated = S2 was called, s1_ms / s2_ms the two stages, runtime_ms = their
-    sum, confidence = the S1 proposal's confidence (what the MC judged; S2 is 1
-    by definition), and the MC's note (why S2 was skipped, which proposal was
-    returned) appended to the error column.  success / solved_by / correctness
-    are re-verified from the returned states by ``solve.result_row``.  Without
-    an outcome this is ``solve.result_row``.
-    """
-    from ..solve import result_row
-
-    outcome = outcome if outcome is not None else DualOutcome.from_rollout(rollout)
-    name = planner_name or (outcome.planner if outcome else getattr(rollout, "solver", "planner"))
-    if outcome is None:
-        return result_row(sc, rollout, name)
-    row = result_row(sc, rollout, name, {
-        "escalated": bool(outcome.escalated), "s1_ms": float(outcome.s1_ms), "s2_ms": float(outcome.s2_ms),
-        "runtime_ms": float(outcome.runtime_ms), "confidence": float(outcome.s1_confidence),
-    })
-    if outcome.note:
-        row["error"] = "; ".join(v for v in (row["error"], outcome.note) if v)
-    return row
-
-
-def solve_configuration_batch(planner: Any, scenarios: list[Scenario], budget_s: float,
-                              label: str | None = None, log=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
-    """``solve.solve_batch`` for any Table-1 configuration: dual rows for DualPlanners.
-
-    A dual instance whose rollout carries no outcome (the batch layer's hard
-    timeout fired outside both systems) gets s1_ms = s2_ms = NaN rather than a
-    made-up split."""
-    from ..solve import result_row, solve_batch
-
-    is_dual = isinstance(planner, DualPlanner)
-
-    def row(sc: Scenario, ro: Rollout, name: str) -> dict:
-        if is_dual and DualOutcome.from_rollout(ro) is None:
-            return result_row(sc, ro, name, {"s1_ms": math.nan, "s2_ms": math.nan, "confidence": math.nan})
-        return dual_result_row(sc, ro, None, name)
-
-    return solve_batch(planner, scenarios, budget_s, label, log, row=row)

@@ -21,7 +21,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ..scenario import read_table  # noqa: E402
-from .tables import _md_table, _tex_escape, _tex_table, _write, wilson_interval  # noqa: E402
+from .tables import (_mean_difference, _md_table, _tex_escape, _tex_table, _write, paired_bootstrap,  # noqa: E402
+                     wilson_interval)
 
 PROBE_COLUMNS = ("stage", "instance_id", "family", "teacher", "success", "quality", "runtime_ms", "status")
 
@@ -43,8 +44,17 @@ def probe_frame(stage_files: dict[str, str | Path], family: str, teacher: str) -
     return pd.concat(frames, ignore_index=True)
 
 
+def _stage_arrays(df: pd.DataFrame, stage: str) -> tuple[np.ndarray, np.ndarray]:
+    """Success (%) and Q of successes (NaN elsewhere) per probe instance, in instance order."""
+    d = df[df["stage"] == stage].sort_values("instance_id")
+    ok = d["success"].astype(bool).to_numpy()
+    return 100.0 * ok, np.where(ok, d["quality"].to_numpy(float), np.nan)
+
+
 def table4(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str]) -> pd.DataFrame:
-    """One row per (family, teacher): n, success % and Wilson interval per stage, Δ, ΔQ."""
+    """One row per (family, teacher): n, success % and Wilson interval per stage, Δ and
+    ΔQ (last − Base) with paired bootstrap intervals (the same probe instances
+    resampled for both stages)."""
     rows = []
     for (fam, teacher), df in probes.items():
         row: dict = {"family": fam, "teacher": teacher}
@@ -56,9 +66,40 @@ def table4(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str]) -
             row["n"] = n
             row[st], row[f"{st}_lo"], row[f"{st}_hi"] = 100.0 * k / max(n, 1), 100.0 * lo, 100.0 * hi
             q[st] = float(d.loc[d["success"].astype(bool), "quality"].mean()) if k else float("nan")
-        row["delta"] = row[stages[-1]] - row[stages[0]]
-        row["delta_q"] = q[stages[-1]] - q[stages[0]]
+        (s_last, q_last), (s_base, q_base) = _stage_arrays(df, stages[-1]), _stage_arrays(df, stages[0])
+        row["delta"], row["delta_lo"], row["delta_hi"] = paired_bootstrap([(s_last, s_base)], _mean_difference)
+        row["delta_q"], row["delta_q_lo"], row["delta_q_hi"] = paired_bootstrap([(q_last, q_base)], _mean_difference)
         row.update({f"q_{st}": q[st] for st in stages})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def teacher_difference(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str],
+                       first: str = "cbf", second: str = "mpc") -> pd.DataFrame:
+    """Does continual learning help one teacher's S1 more (the paper: the CBF-taught)?
+    Per family and macro-averaged: (Δ of ``first``) − (Δ of ``second``) for success (pp)
+    and for mean Q, with intervals from one paired resample of the probe instances
+    shared by both teachers (families resampled independently)."""
+    fams = [f for f in dict.fromkeys(f for f, _ in probes) if (f, first) in probes and (f, second) in probes]
+    series = {}
+    for f in fams:
+        a, b = probes[f, first], probes[f, second]
+        ids_a = sorted(a.loc[a["stage"] == stages[0], "instance_id"])
+        if ids_a != sorted(b.loc[b["stage"] == stages[0], "instance_id"]):
+            raise ValueError(f"family {f}: the {first} and {second} probe files cover different instances")
+        (sa1, qa1), (sa0, qa0) = _stage_arrays(a, stages[-1]), _stage_arrays(a, stages[0])
+        (sb1, qb1), (sb0, qb0) = _stage_arrays(b, stages[-1]), _stage_arrays(b, stages[0])
+        series[f] = ((sa1, sa0, sb1, sb0), (qa1, qa0, qb1, qb0))
+
+    def diff(a1, a0, b1, b0):
+        return np.nanmean((a1 - a0) - (b1 - b0), axis=0)
+
+    rows = []
+    for where, groups in [(f, [f]) for f in fams] + ([("macro", fams)] if fams else []):
+        row = {"family": where, "first": first, "second": second}
+        for key, j in (("delta", 0), ("delta_q", 1)):
+            v = paired_bootstrap([series[g][j] for g in groups], diff)
+            row[key], row[f"{key}_lo"], row[f"{key}_hi"] = v
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -67,7 +108,29 @@ def _fmt_signed(v: float, d: int) -> str:
     return "n/a" if not np.isfinite(v) else f"{v:+.{d}f}"
 
 
-def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:
+def macro_deltas(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str]) -> pd.DataFrame:
+    """Per teacher: Δ success and ΔQ (last − Base) averaged over families, with the
+    paired, family-stratified bootstrap interval."""
+    rows = []
+    for teacher in dict.fromkeys(t for _, t in probes):
+        keys = [k for k in probes if k[1] == teacher]
+        row = {"teacher": teacher, "families": len(keys)}
+        for key, j in (("delta", 0), ("delta_q", 1)):
+            groups = [(_stage_arrays(probes[k], stages[-1])[j], _stage_arrays(probes[k], stages[0])[j]) for k in keys]
+            row[key], row[f"{key}_lo"], row[f"{key}_hi"] = paired_bootstrap(groups, _mean_difference)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _ci(d: dict, key: str, dec: int) -> str:
+    v, lo, hi = d[key], d.get(f"{key}_lo", np.nan), d.get(f"{key}_hi", np.nan)
+    if not np.isfinite(v):
+        return "n/a"
+    return _fmt_signed(v, dec) + (f" [{lo:+.{dec}f}, {hi:+.{dec}f}]" if np.isfinite(lo) and np.isfinite(hi) else "")
+
+
+def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path, macro: pd.DataFrame | None = None,
+                 teachers: pd.DataFrame | None = None) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     header = ["Family", "Arm", *stages, "Δ", "ΔQ"]
@@ -75,18 +138,36 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -
     for r in t4.itertuples(index=False):
         d = r._asdict()
         rows.append([d["family"], d["teacher"].upper(), *[f"{d[s]:.1f}" for s in stages],
-                     _fmt_signed(d["delta"], 1), _fmt_signed(d["delta_q"], 3)])
-    mean = t4.groupby("teacher", sort=False)[[*stages, "delta", "delta_q"]].mean()
+                     _ci(d, "delta", 1), _ci(d, "delta_q", 3)])
+    mean = t4.groupby("teacher", sort=False)[list(stages)].mean()
+    mac = {} if macro is None else {r["teacher"]: r for r in macro.to_dict("records")}
     mean_rows = [["Mean", t.upper(), *[f"{mean.loc[t, s]:.1f}" for s in stages],
-                  _fmt_signed(mean.loc[t, "delta"], 1), _fmt_signed(mean.loc[t, "delta_q"], 3)] for t in mean.index]
+                  _ci(mac[t], "delta", 1) if t in mac else "n/a", _ci(mac[t], "delta_q", 3) if t in mac else "n/a"]
+                 for t in mean.index]
     n = ", ".join(f"{f} {int(v)}" for f, v in t4.groupby("family", sort=False)["n"].first().items())
     note = (f"S1 strict success (%) on the frozen probe set (instances per family: {n}). Base: the bootstrap "
-            f"policy; {stages[1]}–{stages[-1]}: after each continual-learning block. Δ: last − Base; ΔQ: the change "
-            "in mean Q of successful S1 rollouts. Wilson 95 % intervals in table4.csv.")
+            f"policy; {stages[1]}–{stages[-1]}: after each continual-learning block. Δ: last − Base (percentage "
+            "points); ΔQ: the change in mean Q of successful S1 rollouts; brackets: 95 % paired bootstrap "
+            "intervals (the probe instances resampled once for both stages; Mean rows stratified by family). "
+            "Wilson 95 % intervals of each stage's rate in table4.csv.")
     md = "# Table 4: continual learning\n\n" + _md_table(header, rows + mean_rows) + "\n\n" + note + "\n"
+    paths = []
+    if teachers is not None and len(teachers):
+        trows = [[r["family"], _ci(r, "delta", 1), _ci(r, "delta_q", 3)] for r in teachers.to_dict("records")]
+        a, b = teachers["first"].iloc[0].upper(), teachers["second"].iloc[0].upper()
+        md += (f"\n## Does continual learning help the {a}-taught S1 more than the {b}-taught?\n\n"
+               + _md_table(["Family", f"Δ success {a} − {b} (pp)", f"ΔQ {a} − {b}"], trows)
+               + f"\n\n({a} Δ) − ({b} Δ), with one paired resample of the probe instances both teachers' S1 ran "
+               "on (macro: families resampled independently); an interval that excludes 0 says the teachers "
+               "differ.\n")
+        p = out_dir / "table4_teachers.csv"
+        from .tables import write_text
+
+        write_text(p, teachers.to_csv(index=False))
+        paths.append(p)
     tex = _tex_table("Continual learning: " + note, header,
                      [(None, [[_tex_escape(c) for c in r] for r in rows]), (None, mean_rows)])
-    return _write(out_dir, "table4", md, t4, tex)
+    return _write(out_dir, "table4", md, t4, tex) + paths
 
 
 def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:

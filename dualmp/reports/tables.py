@@ -10,8 +10,15 @@ plus ``comparison.md`` beside the paper's published numbers):
   (mean per-family counts, comparable to the paper's per-500 counts).
 * Table 3 — per family: success %, mean runtime, mean Q.
 * Table 5 — warm-start ablation on the instances escalated (S2 called) by both
-  DMP-MPC and DMP-Warm: n, mean cold / warm S2 time (s), Δ = cold − warm,
+  a warm-starting configuration and its cold twin (DMP-Warm / DMP-MPC, and the
+  paper profile's pair): n, mean cold / warm S2 time (s), Δ = cold − warm,
   S2 solves cold / warm.
+* Beside Table 2, each dual configuration against its S2 alone (DMP-MPC vs
+  MPC): the mean-runtime ratio and the success difference, per family and
+  macro, with paired bootstrap intervals.
+
+Rows, labels, the S2 partner of each dual configuration and the warm/cold
+pairs all come from the configuration registry (``dualmp.configurations``).
 
 Confidence intervals (95 %): Wilson score intervals for a single family's
 rate (a count's interval is n × the rate's); percentile bootstrap (2000
@@ -30,16 +37,19 @@ import math
 from pathlib import Path
 from statistics import NormalDist
 from typing import Callable, Iterable, Sequence
+import os
 import warnings
 
 import numpy as np
 import pandas as pd
 
+from ..configurations import Configuration, cold_partner, s2_partner
+
 N_BOOT = 2000
 SEED = 20240607
 LEVEL = 0.95
-REQUIRED = ("instance_id", "planner", "success", "solved_by", "escalated", "runtime_ms", "s2_ms", "quality")
-COLD, WARM = "DMP-MPC", "DMP-Warm"
+REQUIRED = ("instance_id", "planner", "success", "solved_by", "escalated", "runtime_ms", "s2_ms", "quality",
+            "quality_authors")
 
 # ------------------------------------------------------------------ the paper's published numbers
 # Typed from the paper (DualMP.txt, Tables 2, 3 and 5), NOT computed here: they
@@ -180,6 +190,46 @@ def macro_point(groups: Sequence[Sequence[float] | np.ndarray], stat: str) -> fl
     return float(np.mean(vals)) if vals else math.nan
 
 
+def paired_bootstrap(groups: Sequence[Sequence[np.ndarray]], combine: Callable[..., np.ndarray],
+                     n_boot: int = N_BOOT, seed: int = SEED, level: float = LEVEL) -> tuple[float, float, float]:
+    """Point value and percentile interval of ``combine(m_1, ..., m_j)`` where
+    m_i is the (families, resamples) array of the i-th series' means (NaNs
+    ignored).  ``groups[k]`` holds family k's series, aligned by instance: each
+    family is resampled with one set of instance indices shared by its series
+    (paired) and its own seeded stream (stratified), so a ratio or difference
+    of two planners on the same instances carries only their joint noise.
+    The point value applies ``combine`` to the observed means."""
+    K = len(groups)
+    if K == 0:
+        return math.nan, math.nan, math.nan
+    J = len(groups[0])
+    obs = [np.empty((K, 1)) for _ in range(J)]
+    boot = [np.empty((K, n_boot)) for _ in range(J)]
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for k, series in enumerate(groups):
+            xs = [np.asarray(x, dtype=float).ravel() for x in series]
+            n = len(xs[0])
+            if any(len(x) != n for x in xs):
+                raise ValueError(f"paired series of unequal length in group {k}: {[len(x) for x in xs]}")
+            idx = np.random.default_rng([seed, k]).integers(0, max(n, 1), size=(n_boot, n))
+            for j, x in enumerate(xs):
+                obs[j][k, 0] = np.nanmean(x) if n else math.nan
+                boot[j][k] = np.nanmean(x[idx], axis=1) if n else math.nan
+        value = float(np.asarray(combine(*obs)).ravel()[0])
+        lo, hi = _percentile_ci(np.asarray(combine(*boot), dtype=float).ravel(), level)
+    return value, lo, hi
+
+
+def _ratio_of_means(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Family-averaged mean of a over family-averaged mean of b (Table 2's averaging)."""
+    return np.nanmean(a, axis=0) / np.nanmean(b, axis=0)
+
+
+def _mean_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.nanmean(a - b, axis=0)
+
+
 # ------------------------------------------------------------------ cells
 @dataclass(frozen=True)
 class Cell:
@@ -279,9 +329,14 @@ def load_results(results_dir: str | Path, families: Iterable[str], planners: Ite
     return out
 
 
-def _q(df: pd.DataFrame) -> np.ndarray:
+def _q(df: pd.DataFrame, column: str = "quality") -> np.ndarray:
     """Quality of successful rollouts, NaN elsewhere."""
-    return np.where(df["success"].to_numpy(bool), df["quality"].to_numpy(float), np.nan)
+    return np.where(df["success"].to_numpy(bool), df[column].to_numpy(float), np.nan)
+
+
+def _qa(df: pd.DataFrame) -> np.ndarray:
+    """Q with the authors' clearance term (bare centre distance / r_body)."""
+    return _q(df, "quality_authors")
 
 
 # ------------------------------------------------------------------ the tables
@@ -291,11 +346,13 @@ TABLE2_METRICS = (  # key, header, column → values, statistic, decimals
     ("rt_p90_ms", "P90 RT (ms)", lambda d: d["runtime_ms"].to_numpy(float), "p90", None),
     ("q_mean", "Mean Q", _q, "mean", 3),
     ("q_p90", "P90 Q", _q, "p90", 3),
+    ("q_authors_mean", "Mean Q (authors' η_clear)", _qa, "mean", 3),
     ("s1_solves", "S1 solves", lambda d: (d["solved_by"] == "S1").to_numpy(float), "sum", 1),
     ("s2_solves", "S2 solves", lambda d: (d["solved_by"] == "S2").to_numpy(float), "sum", 1),
 )
 TABLE3_METRICS = (("success_pct", "Success rate (%)"), ("rt_mean_ms", "Mean planning runtime (ms)"),
-                  ("q_mean", "Mean trajectory quality Q"))
+                  ("q_mean", "Mean trajectory quality Q"),
+                  ("q_authors_mean", "Mean trajectory quality Q, the authors' η_clear"))
 
 
 def table2(res: dict[str, dict[str, pd.DataFrame]], planners: Sequence[str]) -> dict[str, dict[str, Cell]]:
@@ -315,6 +372,26 @@ def table3(res: dict[str, dict[str, pd.DataFrame]], planners: Sequence[str]) -> 
             out["success_pct"][pl][fam] = _rate_cell(int(s.sum()), len(s), 100.0, 1)
             out["rt_mean_ms"][pl][fam] = _boot_cell(d["runtime_ms"].to_numpy(float), "mean", None)
             out["q_mean"][pl][fam] = _boot_cell(_q(d), "mean", 3)
+            out["q_authors_mean"][pl][fam] = _boot_cell(_qa(d), "mean", 3)
+    return out
+
+
+def versus_s2(res: dict[str, dict[str, pd.DataFrame]], pairs: Sequence[tuple[str, str]]) -> dict:
+    """(dual, s2) -> {'ratio': family/macro -> Cell, 'success_diff': ...}: the mean-runtime
+    ratio dual / S2 alone and the success difference dual − S2 (percentage points),
+    per family and macro-averaged, by the paired, family-stratified bootstrap."""
+    fams = list(res)
+    out = {}
+    for dual, s2 in pairs:
+        rt = {f: (res[f][dual]["runtime_ms"].to_numpy(float), res[f][s2]["runtime_ms"].to_numpy(float)) for f in fams}
+        ok = {f: (100.0 * res[f][dual]["success"].to_numpy(float), 100.0 * res[f][s2]["success"].to_numpy(float))
+              for f in fams}
+        cells = {"ratio": {}, "success_diff": {}}
+        for key, data, fn, dec in (("ratio", rt, _ratio_of_means, 3), ("success_diff", ok, _mean_difference, 1)):
+            for f in fams:
+                cells[key][f] = Cell(*paired_bootstrap([data[f]], fn), dec)
+            cells[key]["macro"] = Cell(*paired_bootstrap([data[f] for f in fams], fn), dec)
+        out[dual, s2] = cells
     return out
 
 
@@ -325,11 +402,11 @@ def warmstart_pairs(cold: pd.DataFrame, warm: pd.DataFrame) -> pd.DataFrame:
     return c.merge(w, on="instance_id", suffixes=("_cold", "_warm")).sort_values("instance_id")
 
 
-def table5(res: dict[str, dict[str, pd.DataFrame]]) -> dict[str, dict[str, Cell]]:
+def table5(res: dict[str, dict[str, pd.DataFrame]], cold: str, warm: str) -> dict[str, dict[str, Cell]]:
     """family → n, cold_s, warm_s, delta_s, s2_solves_cold, s2_solves_warm."""
     out = {}
     for fam, by in res.items():
-        m = warmstart_pairs(by[COLD], by[WARM])
+        m = warmstart_pairs(by[cold], by[warm])
         n = len(m)
         cs, ws = m["s2_ms_cold"].to_numpy(float) / 1e3, m["s2_ms_warm"].to_numpy(float) / 1e3
         kc, kw = int((m["solved_by_cold"] == "S2").sum()), int((m["solved_by_warm"] == "S2").sum())
@@ -387,64 +464,111 @@ CI_NOTE = ("Brackets: 95 % CI (Wilson for a family's success rate and counts; pe
            f"{N_BOOT} resamples, seed {SEED}, for means and P90s; stratified by family for macro-averages).")
 
 
+def write_text(path: Path, text: str) -> None:
+    """Write atomically (a temporary file, then a rename): a killed job leaves no half table."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def _write(out_dir: Path, stem: str, md: str, csv: pd.DataFrame, tex: str) -> list[Path]:
     paths = [out_dir / f"{stem}.md", out_dir / f"{stem}.csv", out_dir / f"{stem}.tex"]
-    paths[0].write_text(md)
-    csv.to_csv(paths[1], index=False)
-    paths[2].write_text(tex)
+    write_text(paths[0], md)
+    write_text(paths[1], csv.to_csv(index=False))
+    write_text(paths[2], tex)
     return paths
 
 
-def write_table2(t2: dict[str, dict[str, Cell]], res: dict, out_dir: Path) -> list[Path]:
+def _versus_md(vs: dict, fams: list[str], labels: dict[str, str]) -> str:
+    """Each dual configuration against its S2 alone: runtime ratio and success difference."""
+    if not vs:
+        return ""
+    header = ["Configuration", "vs", "Statistic", "Macro"] + fams
+    rows = []
+    for (dual, s2), cells in vs.items():
+        for key, what in (("ratio", "mean RT ratio"), ("success_diff", "Δ success (pp)")):
+            rows.append([labels[dual], labels[s2], what, cells[key]["macro"].md()] + [cells[key][f].md() for f in fams])
+    return ("\n\n## Against System-2 alone\n\n" + _md_table(header, rows)
+            + "\n\nRatio = mean runtime of the configuration / mean runtime of its S2 alone on the same instances "
+            "(macro: the ratio of the family-averaged means); Δ success = its success − the S2's, in percentage "
+            f"points. 95 % CIs by a paired, family-stratified bootstrap ({N_BOOT} resamples, seed {SEED}): each "
+            "family's instances are resampled once for both planners.\n")
+
+
+def _versus_csv(vs: dict, fams: list[str]) -> pd.DataFrame:
+    rows = []
+    for (dual, s2), cells in vs.items():
+        for where in ["macro"] + fams:
+            rows.append({"planner": dual, "versus": s2, "family": where,
+                         **_cells_csv({k: cells[k][where] for k in ("ratio", "success_diff")})})
+    return pd.DataFrame(rows)
+
+
+def write_table2(t2: dict[str, dict[str, Cell]], res: dict, out_dir: Path, labels: dict[str, str],
+                 vs: dict | None = None) -> list[Path]:
     fams = list(res)
     header = ["Method"] + [h for _, h, *_ in TABLE2_METRICS]
     keys = [k for k, *_ in TABLE2_METRICS]
     n = {fam: len(next(iter(res[fam].values()))) for fam in fams}
     md = (f"# Table 2: results macro-averaged over {len(fams)} families ({', '.join(fams)})\n\n"
-          + _md_table(header, [[pl] + [t2[pl][k].md() for k in keys] for pl in t2])
-          + f"\n\nInstances per family: {', '.join(f'{f} {n[f]}' for f in fams)}. Q over successful rollouts only; "
-          "S1/S2 solves are mean per-family counts.\n" + CI_NOTE + "\n")
-    csv = pd.DataFrame([{"planner": pl, "families": " ".join(fams), "n_instances": sum(n.values()),
-                         **_cells_csv(t2[pl])} for pl in t2])
+          + _md_table(header, [[labels[pl]] + [t2[pl][k].md() for k in keys] for pl in t2])
+          + f"\n\nInstances per family: {', '.join(f'{f} {n[f]}' for f in fams)}. Q over successful rollouts only "
+          "(ours: η_clear = the disc's gap / r_body; the authors': the centre distance / r_body, which is 1 for "
+          "every strict success); S1/S2 solves are mean per-family counts.\n" + CI_NOTE + "\n"
+          + _versus_md(vs or {}, fams, labels))
+    csv = pd.DataFrame([{"planner": pl, "label": labels[pl], "families": " ".join(fams),
+                         "n_instances": sum(n.values()), **_cells_csv(t2[pl])} for pl in t2])
     tex = _tex_table(f"Aggregate results averaged over {len(fams)} families (95 % CI in brackets).", header,
-                     [(None, [[_tex_escape(pl)] + [t2[pl][k].tex() for k in keys] for pl in t2])])
-    return _write(out_dir, "table2", md, csv, tex)
+                     [(None, [[_tex_escape(labels[pl])] + [t2[pl][k].tex() for k in keys] for pl in t2])])
+    paths = _write(out_dir, "table2", md, csv, tex)
+    if vs:
+        p = out_dir / "table2_versus_s2.csv"
+        write_text(p, _versus_csv(vs, fams).to_csv(index=False))
+        paths.append(p)
+    return paths
 
 
-def write_table3(t3: dict, res: dict, out_dir: Path) -> list[Path]:
+def write_table3(t3: dict, res: dict, out_dir: Path, labels: dict[str, str]) -> list[Path]:
     fams = list(res)
     planners = list(t3["success_pct"])
     header = ["Method"] + fams
     md = ["# Table 3: per-family results\n"]
     blocks = []
     for key, title in TABLE3_METRICS:
-        md += [f"## {title}\n", _md_table(header, [[pl] + [t3[key][pl][f].md() for f in fams] for pl in planners]), ""]
-        blocks.append((title, [[_tex_escape(pl)] + [t3[key][pl][f].tex() for f in fams] for pl in planners]))
+        md += [f"## {title}\n", _md_table(header, [[labels[pl]] + [t3[key][pl][f].md() for f in fams]
+                                                    for pl in planners]), ""]
+        blocks.append((title, [[_tex_escape(labels[pl])] + [t3[key][pl][f].tex() for f in fams] for pl in planners]))
     n = {fam: len(next(iter(res[fam].values()))) for fam in fams}
     md.append(f"Instances per family: {', '.join(f'{f} {n[f]}' for f in fams)}. " + CI_NOTE + "\n")
     rows = []
     for pl in planners:
         for f in fams:
             d = res[f][pl]
-            rows.append({"planner": pl, "family": f, "n": len(d), "n_success": int(d["success"].sum()),
+            rows.append({"planner": pl, "label": labels[pl], "family": f, "n": len(d),
+                         "n_success": int(d["success"].sum()),
                          **_cells_csv({k: t3[k][pl][f] for k, _ in TABLE3_METRICS})})
     tex = _tex_table("Per-family results (95 % CI in brackets).", header, blocks)
     return _write(out_dir, "table3", "\n".join(md), pd.DataFrame(rows), tex)
 
 
-def write_table5(t5: dict, out_dir: Path) -> list[Path]:
+def write_table5(t5s: dict[tuple[str, str], dict], out_dir: Path, labels: dict[str, str]) -> list[Path]:
+    """One block per (cold, warm) pair of configurations."""
     header = ["Family"] + [h for _, h in TABLE5_COLUMNS]
     keys = [k for k, _ in TABLE5_COLUMNS]
-    md = ("# Table 5: warm-start ablation (instances escalated by both DMP-MPC and DMP-Warm)\n\n"
-          + _md_table(header, [[f] + [t5[f][k].md() for k in keys] for f in t5])
-          + "\n\nTimes: mean S2 time per escalated instance (s); Δ = cold − warm (paired bootstrap); "
-          "S2 solves: successful fallbacks.\n" + CI_NOTE + "\n")
-    csv = pd.DataFrame([{"family": f, **_cells_csv(t5[f])} for f in t5])
-    tex = _tex_table("Warm-start ablation on instances escalated by both MPC arms (95 % CI in brackets).",
-                     header, [(None, [[f] + [t5[f][k].tex() for k in keys] for f in t5])])
-    return _write(out_dir, "table5", md, csv, tex)
-
-
+    md = ["# Table 5: warm-start ablation (instances escalated by both configurations of a pair)\n"]
+    blocks, rows = [], []
+    for (cold, warm), t5 in t5s.items():
+        title = f"{labels[warm]} against {labels[cold]}"
+        md += [f"## {title}\n", _md_table(header, [[f] + [t5[f][k].md() for k in keys] for f in t5]), ""]
+        blocks.append((title, [[f] + [t5[f][k].tex() for k in keys] for f in t5]))
+        rows += [{"cold": cold, "warm": warm, "family": f, **_cells_csv(t5[f])} for f in t5]
+    md.append("Times: mean S2 time per escalated instance (s); Δ = cold − warm (paired bootstrap); "
+              "S2 solves: successful fallbacks.\n" + CI_NOTE + "\n")
+    tex = _tex_table("Warm-start ablation on instances escalated by both configurations of a pair "
+                     "(95 % CI in brackets).", header, blocks)
+    return _write(out_dir, "table5", "\n".join(md), pd.DataFrame(rows), tex)
 def _cmp(ours: Cell, paper: float | None) -> list[str]:
     if paper is None or not math.isfinite(ours.value):
         return [ours.md(), "—" if paper is None else f"{paper:g}", "—", "—"]
@@ -454,18 +578,40 @@ def _cmp(ours: Cell, paper: float | None) -> list[str]:
     return [ours.md(), f"{paper:g}", ("+" + d) if ours.value - paper > 0 else d, inside]
 
 
-def write_comparison(t2: dict, t3: dict, t5: dict | None, res: dict, out_dir: Path) -> Path:
+def _paper_versus(dual: str, s2: str, where: str) -> dict[str, float]:
+    """The paper's runtime ratio and success difference of its rows ``dual`` and ``s2``
+    (macro from Table 2, a family from Table 3); empty when the paper has no such rows."""
+    if dual not in PAPER_TABLE2 or s2 not in PAPER_TABLE2:
+        return {}
+    if where == "macro":
+        d, b = PAPER_TABLE2[dual], PAPER_TABLE2[s2]
+        return {"ratio": d["rt_mean_ms"] / b["rt_mean_ms"], "success_diff": d["success_pct"] - b["success_pct"]}
+    if where not in PAPER_FAMILIES:
+        return {}
+    rt, ok = PAPER_TABLE3["rt_mean_ms"], PAPER_TABLE3["success_pct"]
+    return {"ratio": rt[dual][where] / rt[s2][where], "success_diff": ok[dual][where] - ok[s2][where]}
+
+
+def write_comparison(t2: dict, t3: dict, t5s: dict, vs: dict, res: dict, out_dir: Path,
+                     reg: dict[str, Configuration]) -> Path:
+    """Each configuration with a ``compare`` row beside the paper's published numbers
+    (both profiles, ours and the paper's, against the same paper row)."""
     fams = list(res)
+    label = {n: c.label for n, c in reg.items()}
+    cmp_of = {n: c.compare for n, c in reg.items() if c.compare and n in t2}
     L = ["# Our results beside the paper's",
          "",
          "The **paper** columns are the published numbers of DualMP Tables 2, 3 and 5, typed from the "
          "paper (`dualmp.reports.tables.PAPER_TABLE*`); they are not computed here. **Ours** are computed "
          "from `data/results`, with 95 % CIs. Diff = ours − paper; \"in CI\" says whether the paper's "
-         "value lies inside our interval.",
+         "value lies inside our interval. Each configuration is set beside the paper row named by its "
+         "registry entry's `compare` (the paper profile's rows, e.g. DMP-MPC (paper), and ours, e.g. "
+         "DMP-MPC, beside the same paper row).",
          "",
-         "Expect differences: our success is strict (swept robot disc on every segment, nothing appended, "
-         "DESIGN §4), our instances are all solvable, η_clear measures the disc gap, and runtimes come "
-         "from a 2-core machine (the paper: a 40-core Xeon).",
+         "Expect differences: our success is strict (swept robot disc on every segment, nothing appended; "
+         "docs/deviations.md), our instances are all solvable, our η_clear measures the disc's gap (the "
+         "\"authors' η_clear\" rows use their centre-distance definition, which is what their Q measured), "
+         "and runtimes come from a 2-core machine (the paper: a 40-core Xeon).",
          ""]
     if tuple(fams) != PAPER_FAMILIES:
         L += [f"**Families differ**: ours {', '.join(fams)}, the paper's {', '.join(PAPER_FAMILIES)}; "
@@ -474,23 +620,43 @@ def write_comparison(t2: dict, t3: dict, t5: dict | None, res: dict, out_dir: Pa
     if sizes != [500]:
         L += [f"**Instances per family**: ours {', '.join(map(str, sizes))}, the paper's 500; the S1/S2 solve "
               "counts (and Table 5's n and solves) compare only as fractions of that.", ""]
+
+    def paper_value(table: dict, row: str, key: str) -> float | None:
+        return table.get(row, {}).get("q_mean" if key == "q_authors_mean" else key)
+
     L += ["## Table 2 (macro-average over families)", ""]
     rows = []
-    for pl in t2:
+    for pl, row in cmp_of.items():
         for key, head, *_ in TABLE2_METRICS:
-            rows.append([pl, head] + _cmp(t2[pl][key], PAPER_TABLE2.get(pl, {}).get(key)))
-    L += [_md_table(["Method", "Metric", "Ours", "Paper", "Diff", "in CI"], rows), "",
+            rows.append([label[pl], row, head] + _cmp(t2[pl][key], paper_value(PAPER_TABLE2, row, key)))
+    L += [_md_table(["Method", "Paper row", "Metric", "Ours", "Paper", "Diff", "in CI"], rows), "",
+          "The paper's Mean Q is compared twice: with our η_clear and with the authors' definition.",
           "Note: the paper's S2 solves for CBF (475) and MPC (496) exceed 500 × their success rates "
           "(410 and 424); the paper's counts are internally inconsistent there, while the DMP rows add up.", ""]
+    pairs = [(d, b) for (d, b) in vs if d in cmp_of and b in cmp_of]
+    if pairs:
+        L += ["## Against System-2 alone (runtime ratio, success difference)", ""]
+        rows = []
+        for d, b in pairs:
+            for where in ["macro"] + fams:
+                paper = _paper_versus(cmp_of[d], cmp_of[b], where)
+                for key, head in (("ratio", "mean RT ratio"), ("success_diff", "Δ success (pp)")):
+                    rows.append([label[d], label[b], where, head] + _cmp(vs[d, b][key][where], paper.get(key)))
+        L += [_md_table(["Method", "vs", "Family", "Statistic", "Ours", "Paper", "Diff", "in CI"], rows), "",
+              "Paper ratios are the ratios of the paper's mean runtimes (Tables 2 and 3); paired "
+              "family-stratified bootstrap CIs for ours.", ""]
     L += ["## Table 3 (per family)", ""]
     for key, title in TABLE3_METRICS:
         rows = []
-        for pl in t3[key]:
+        for pl, row in cmp_of.items():
             for f in fams:
-                rows.append([pl, f] + _cmp(t3[key][pl][f], PAPER_TABLE3[key].get(pl, {}).get(f)))
+                paper_key = "q_mean" if key == "q_authors_mean" else key
+                rows.append([label[pl], f] + _cmp(t3[key][pl][f], PAPER_TABLE3[paper_key].get(row, {}).get(f)))
         L += [f"### {title}", "", _md_table(["Method", "Family", "Ours", "Paper", "Diff", "in CI"], rows), ""]
-    if t5 is not None:
-        L += ["## Table 5 (warm-start ablation)", ""]
+    for (cold, warm), t5 in t5s.items():
+        if reg[warm].compare != "DMP-Warm":
+            continue
+        L += [f"## Table 5 (warm-start ablation): {label[warm]} against {label[cold]}", ""]
         rows = []
         for f in t5:
             for key, head in TABLE5_COLUMNS:
@@ -499,25 +665,35 @@ def write_comparison(t2: dict, t3: dict, t5: dict | None, res: dict, out_dir: Pa
               "n depends on how often S1 is rejected, so the cold/warm times are compared over different "
               "instance sets from the paper's.", ""]
     p = out_dir / "comparison.md"
-    p.write_text("\n".join(L))
+    write_text(p, "\n".join(L))
     return p
 
 
 def build_tables(results_dir: str | Path, out_dir: str | Path, families: Sequence[str],
-                 planners: Sequence[str]) -> list[Path]:
-    """Write Tables 2, 3 (and 5 when both DMP-MPC and DMP-Warm are among the
-    planners) as Markdown, CSV and LaTeX, plus comparison.md; returns the paths."""
-    families, planners = list(families), list(dict.fromkeys(planners))
+                 reg: dict[str, Configuration], planners: Sequence[str] | None = None) -> list[Path]:
+    """Tables 2, 3 and 5 (Markdown, CSV, LaTeX), Table 2's comparison of each dual
+    configuration with its S2 alone, and comparison.md, for the registry's
+    configurations (or the named subset, in registry order); returns the paths.
+    Table 5 has one block per warm-starting configuration whose cold twin is
+    evaluated too, and is left out when there is none."""
+    families = list(families)
+    unknown = sorted(set(planners or ()) - set(reg))
+    if unknown:
+        raise ValueError(f"not in the configuration registry: {', '.join(unknown)}")
+    planners = [n for n in reg if planners is None or n in set(planners)]
     if not families or not planners:
-        raise ValueError("build_tables needs at least one family and one planner")
+        raise ValueError("build_tables needs at least one family and one configuration")
     res = load_results(results_dir, families, planners)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    t2, t3 = table2(res, planners), table3(res, planners)
-    paths = write_table2(t2, res, out) + write_table3(t3, res, out)
-    t5 = None
-    if COLD in planners and WARM in planners:
-        t5 = table5(res)
-        paths += write_table5(t5, out)
-    paths.append(write_comparison(t2, t3, t5, res, out))
+    sub = {n: reg[n] for n in planners}
+    labels = {n: c.label for n, c in sub.items()}
+    vs_pairs = [(n, p.name) for n, c in sub.items() if (p := s2_partner(c, sub)) is not None]
+    t5_pairs = [(p.name, n) for n, c in sub.items() if (p := cold_partner(c, sub)) is not None]
+    t2, t3, vs = table2(res, planners), table3(res, planners), versus_s2(res, vs_pairs)
+    paths = write_table2(t2, res, out, labels, vs) + write_table3(t3, res, out, labels)
+    t5s = {(c, w): table5(res, c, w) for c, w in t5_pairs}
+    if t5s:
+        paths += write_table5(t5s, out, labels)
+    paths.append(write_comparison(t2, t3, t5s, vs, res, out, sub))
     return paths

@@ -3,9 +3,15 @@ import json
 import re
 from pathlib import Path
 
+from dualmp.configurations import S2_PLANNERS, ConfigurationError, cold_partner, registry
+
 FAMILIES = list(config["families"])
 SPLITS = ["train", "eval", "probe"]
-TEACHERS = {"cbf": "CBF", "mpc": "MPC"}  # teacher wildcard -> S2 planner name
+TEACHERS = dict(S2_PLANNERS)  # teacher wildcard -> the S2 planner that teaches (bootstrap, DAgger)
+try:  # the configuration registry, resolved and checked at DAG build
+    REGISTRY = registry(config)
+except ConfigurationError as exc:
+    raise ValueError(f"dualmp: {exc}") from None
 
 # Lint note: the shell commands use CONFIGFILES directly, not through params:,
 # on purpose. A params: value is a rerun trigger, and the *names* of the config
@@ -37,14 +43,6 @@ def canon(obj):
     return json.dumps(obj, sort_keys=True, separators=(",", ":"))
 
 
-def s1_teacher(planner):
-    """The teacher of the configuration's S1 policy (None for the S2-only planners)."""
-    base = planner.removesuffix("-Gate")
-    if base == "NN":
-        return config["evaluate"]["nn_teacher"]
-    return {"DMP-CBF": "cbf", "DMP-MPC": "mpc", "DMP-Warm": "mpc"}.get(base)
-
-
 def model_path(family, teacher, round_):
     """The S1 checkpoint after DAgger round `round_` (0: the bootstrap base model)."""
     stage = "base" if round_ == 0 else f"dagger{round_}"
@@ -52,7 +50,6 @@ def model_path(family, teacher, round_):
 
 
 def s1_model(w):
-    """The S1 a configuration evaluates: the last configured DAgger round's."""
-    t = s1_teacher(w.planner)
-    rounds = int(config["s1"].get("dagger", {}).get("rounds", 0))
-    return [] if t is None else [model_path(w.family, t, rounds)]
+    """The S1 checkpoint a configuration evaluates (its registry entry's teacher and stage)."""
+    path = REGISTRY[w.planner].model_path(w.family)
+    return [] if path is None else [path]

@@ -106,6 +106,7 @@ rule table4:
         expand("data/continual/{family}/{teacher}/probe.parquet", family=FAMILIES, teacher=TEACHERS),
     output:
         expand("reports/tables/table4.{ext}", ext=["md", "csv", "tex"]),
+        "reports/tables/table4_teachers.csv",
         expand("reports/figures/continual_{what}.{ext}", what=["success", "quality"], ext=["png", "pdf"]),
     params:
         blocks=CL_BLOCKS,

@@ -1,6 +1,6 @@
-# Stage 4: every Table-1 configuration on the eval split, sharded, then gathered.
+# Stage 4: every configuration of the registry on the eval split, sharded, then gathered.
 
-PLANNERS = list(config["evaluate"]["planners"])
+PLANNERS = list(REGISTRY)
 EVAL_SHARDS = int(config["evaluate"]["shards"])
 
 
@@ -18,10 +18,10 @@ rule evaluate_shard:
     params:
         model=lambda w, input: f"--model {input.model[0]}" if input.model else "",
         nshards=EVAL_SHARDS,
-        # rerun triggers: the settings this configuration uses
-        s2_cfg=canon(config["s2"]),
-        dual_cfg=lambda w: canon(config["dual"]) if w.planner.startswith("DMP-") else "",
-        s1_cfg=lambda w: canon(config["s1"].get("planner", {})) if w.planner == "NN" or w.planner.startswith("DMP-") else "",
+        # rerun triggers: this configuration's resolved settings (its registry entry
+        # over the config's defaults) and the timeout
+        settings=lambda w: REGISTRY[w.planner].canonical(),
+        timeout=config["s2"]["timeout_s"],
     log:
         "logs/eval/{family}/{planner}/shard_{shard}.log",
     benchmark:

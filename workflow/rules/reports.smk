@@ -17,7 +17,11 @@ rule family_figures:
         expand("reports/figures/families/{family}.png", family=FAMILIES),
 
 
-TABLES = ["table2", "table3"] + (["table5"] if {"DMP-MPC", "DMP-Warm"} <= set(PLANNERS) else [])
+# Tables 1-3 always; Table 5 when a warm-starting configuration's cold twin is
+# evaluated too; the ablation when the config names its ladder.
+TABLES = ["table1", "table2", "table3"]
+TABLES += ["table5"] if any(cold_partner(c, REGISTRY) for c in REGISTRY.values()) else []
+TABLES += ["ablation"] if config.get("ablation") else []
 
 
 rule tables:
@@ -26,11 +30,14 @@ rule tables:
     output:
         expand("reports/tables/{table}.{ext}", table=TABLES, ext=["md", "csv", "tex"]),
         "reports/tables/comparison.md",
+        "reports/tables/table2_versus_s2.csv",
+        "reports/tables/configurations.json",
     params:
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),
+        registry=canon({n: c.settings() | {"label": c.label, "compare": c.compare} for n, c in REGISTRY.items()}),
+        ablation=config.get("ablation", []),
     log:
         "logs/reports/tables.log",
     shell:
-        "dualmp tables --results-dir data/results --families {params.families} "
-        "--planners {params.planners} --out reports/tables > {log} 2>&1"
+        "dualmp tables --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "--out reports/tables > {log} 2>&1"

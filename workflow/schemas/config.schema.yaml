@@ -47,6 +47,15 @@ definitions:
       goal: {$ref: "#/definitions/point"}
       goal_tol: {type: number, exclusiveMinimum: 0}
       regimes: {$ref: "#/definitions/regimes"}
+  s1_planner:
+    type: object
+    additionalProperties: false
+    description: "run-time options of dualmp.planners.neural.NeuralPlanner"
+    properties:
+      capture_radius: {type: number, minimum: 0}
+      escape: {type: boolean}
+      progress_window: {type: [integer, "null"], minimum: 1}
+      progress_distance: {type: number, minimum: 0}
   boxes:
     allOf:
       - $ref: "#/definitions/common"
@@ -59,7 +68,7 @@ definitions:
           keep_start_goal: {type: number, minimum: 0}
           keep_between: {type: number, minimum: 0}
           place_tries: {type: integer, minimum: 1}
-required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual]
+required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual, configurations]
 properties:
   families:
     type: array
@@ -178,15 +187,7 @@ properties:
     additionalProperties: false
     required: [train]
     properties:
-      planner:
-        type: object
-        additionalProperties: false
-        description: "run-time options of dualmp.planners.neural.NeuralPlanner"
-        properties:
-          capture_radius: {type: number, minimum: 0}
-          escape: {type: boolean}
-          progress_window: {type: [integer, "null"], minimum: 1}
-          progress_distance: {type: number, minimum: 0}
+      planner: {$ref: "#/definitions/s1_planner"}
       dagger:
         type: object
         additionalProperties: false
@@ -222,15 +223,23 @@ properties:
   evaluate:
     type: object
     additionalProperties: false
-    required: [planners, shards, nn_teacher]
+    required: [shards]
     properties:
-      planners:
-        type: array
-        minItems: 1
-        uniqueItems: true
-        items: {enum: [NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm, DMP-CBF-Gate, DMP-MPC-Gate, DMP-Warm-Gate]}
       shards: {type: integer, minimum: 1}
-      nn_teacher: {enum: [cbf, mpc]}
+  configurations:
+    type: object
+    minProperties: 1
+    description: "the configuration registry (dualmp.configurations): name -> entry, null drops an entry"
+    propertyNames: {pattern: "^[A-Za-z0-9]+(-[A-Za-z0-9]+)*$"}
+    # each entry is checked by dualmp.configurations.registry at DAG build, strictly
+    # (unknown fields rejected), with a message naming the configuration and the field
+    additionalProperties: {type: [object, "null"]}
+  ablation:
+    type: array
+    description: "configuration names, each adding one change to the one before (reports/tables/ablation.*)"
+    minItems: 2
+    uniqueItems: true
+    items: {type: string}
   dual:
     type: object
     additionalProperties: false

@@ -1,0 +1,286 @@
+"""The configuration registry: every evaluated planner declared once, as data.
+
+A configuration (paper Table 1, plus ours) is its System-1 (the teacher whose
+demonstrations trained it, the model stage ``base`` or ``daggerK``, the S1
+planner's run-time options), its System-2 (``cbf`` or ``mpc`` and the
+solver settings) and, when it has both, the metacognitive controller (mode
+``mc`` or the authors' ``gate``, warm start, hand-over and the other
+``DualSettings``).  The config's ``configurations:`` mapping declares them;
+the workflow evaluates exactly the registry, the CLI builds a planner by its
+name, and the tables take names, labels and the S1/S2 pairing from it.
+
+Each entry's options are *overrides*: the S1 options of ``s1.planner``, the
+solver settings of ``s2.cbf`` / ``s2.mpc`` and the MC settings of ``dual``
+are the defaults every configuration starts from, so the resolved settings
+(``Configuration.settings()``) say everything that produced a result row, and
+``settings_hash`` ties the row to them (as OMPL's benchmark database ties a
+run to its planner settings).  An overlay adds a configuration by adding an
+entry, or drops one by setting it to null.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+import hashlib
+import json
+import re
+from typing import Any, Mapping
+
+NAME_RE = re.compile(r"^[A-Za-z0-9]+(-[A-Za-z0-9]+)*$")  # a file-name component and a wildcard value
+TEACHERS = ("cbf", "mpc")
+S2_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}  # registry spelling -> planner name of make_planner
+MODES = ("mc", "gate")
+PAPER_ROWS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")  # the paper's Table 1
+STAGE_RE = re.compile(r"^(base|dagger([1-9][0-9]*))$")
+_TOP_KEYS = {"label", "compare", "s1", "s2", "mc"}
+_S1_KEYS = {"teacher", "stage", "planner"}
+_S2_KEYS = {"planner", "settings"}
+_MC_KEYS = {"mode", "warm"}  # plus the fields of DualSettings
+
+
+class ConfigurationError(ValueError):
+    """A registry entry that cannot be built; the message names the configuration and the field."""
+
+
+@dataclass(frozen=True)
+class S1Spec:
+    teacher: str
+    stage: str
+    planner: dict = field(default_factory=dict)  # resolved NeuralPlanner options
+
+
+@dataclass(frozen=True)
+class S2Spec:
+    planner: str  # "cbf" | "mpc"
+    settings: dict = field(default_factory=dict)  # resolved solver settings
+
+    @property
+    def name(self) -> str:
+        return S2_PLANNERS[self.planner]
+
+
+@dataclass(frozen=True)
+class MCSpec:
+    mode: str
+    warm: bool
+    settings: dict = field(default_factory=dict)  # resolved DualSettings fields
+
+
+@dataclass(frozen=True)
+class Configuration:
+    name: str
+    label: str
+    s1: S1Spec | None = None
+    s2: S2Spec | None = None
+    mc: MCSpec | None = None
+    compare: str | None = None  # the paper's Table-1 row our numbers are set beside
+
+    @property
+    def kind(self) -> str:
+        return "dual" if self.mc is not None else ("S1" if self.s1 is not None else "S2")
+
+    def settings(self) -> dict:
+        """Everything that determines this configuration's results, as plain JSON types."""
+        return {"s1": asdict(self.s1) if self.s1 else None, "s2": asdict(self.s2) if self.s2 else None,
+                "mc": asdict(self.mc) if self.mc else None}
+
+    def canonical(self) -> str:
+        return json.dumps(self.settings(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def settings_hash(self) -> str:
+        return hashlib.sha256(self.canonical().encode()).hexdigest()[:12]
+
+    def model_path(self, family: str, models_dir: str = "data/models") -> str | None:
+        """The S1 checkpoint this configuration evaluates on ``family`` (None without S1)."""
+        return None if self.s1 is None else f"{models_dir}/{family}/{self.s1.teacher}/{self.s1.stage}.pt"
+
+    def with_mc(self, **overrides: Any) -> "Configuration":
+        """The same configuration with some MC settings changed (benchmarks of hand-over variants)."""
+        if self.mc is None:
+            raise ConfigurationError(f"configuration {self.name!r} has no metacognitive controller to override")
+        mode = overrides.pop("mode", self.mc.mode)
+        warm = overrides.pop("warm", self.mc.warm)
+        settings = _dual_settings(self.name, {**self.mc.settings, **overrides})
+        return replace(self, mc=MCSpec(mode, bool(warm), settings))
+
+    def build(self, model: Any = None) -> Any:
+        """The planner: NeuralPlanner, CBFPlanner / MPCPlanner, or DualPlanner over both.
+        ``model`` is the S1 checkpoint (a path, or a dict teacher -> path)."""
+        from .solve import make_planner
+
+        s1 = s2 = None
+        if self.s1 is not None:
+            path = model.get(self.s1.teacher) if isinstance(model, Mapping) else model
+            if not path:
+                raise ValueError(f"configuration {self.name} needs an S1 checkpoint taught by "
+                                 f"{self.s1.teacher.upper()} (stage {self.s1.stage}), e.g. "
+                                 f"--model {self.model_path('FAMILY')}")
+            s1 = make_planner("NN", {"s1": {"planner": dict(self.s1.planner)}}, str(path))
+        if self.s2 is not None:
+            s2 = make_planner(self.s2.name, {"s2": {self.s2.planner: dict(self.s2.settings)}})
+        if self.mc is None:
+            return s1 if s1 is not None else s2
+        from .planners.dual import DualPlanner
+
+        return DualPlanner(s1, s2, mode=self.mc.mode, warm=self.mc.warm, name=self.name, **self.mc.settings)
+
+
+# ---------------------------------------------------------------- resolving the config
+def _fail(name: str, key: str, msg: str) -> ConfigurationError:
+    return ConfigurationError(f"configuration {name!r}, field '{key}': {msg}")
+
+
+def _unknown(name: str, where: str, got: Mapping, known: set) -> None:
+    bad = sorted(set(got) - known)
+    if bad:
+        raise _fail(name, f"{where}{bad[0]}", f"unknown field (known: {', '.join(sorted(known))})")
+
+
+def _dual_settings(name: str, values: Mapping) -> dict:
+    from .planners.dual import DualSettings
+
+    known = {f.name for f in fields(DualSettings)}
+    _unknown(name, "mc.", values, known | _MC_KEYS)
+    return asdict(DualSettings(**{k: v for k, v in values.items() if k in known}))
+
+
+def _s1_options(name: str, values: Mapping) -> dict:
+    """The S1 planner options, complete: the planner's own defaults filled in, so that
+    two entries differ in their settings exactly where their planners differ."""
+    from .solve import S1_PLANNER_DEFAULTS
+
+    _unknown(name, "s1.planner.", values, set(S1_PLANNER_DEFAULTS))
+    return {**S1_PLANNER_DEFAULTS, **values}
+
+
+def _s2_settings(name: str, planner: str, values: Mapping) -> dict:
+    """The solver settings, complete (defaults filled in), checked by building the planner
+    object (cheap: CBF/MPC construction stores the settings; the NLP is built later)."""
+    from .solve import make_planner
+
+    try:
+        p = make_planner(S2_PLANNERS[planner], {"s2": {planner: dict(values)}})
+    except (TypeError, ValueError) as exc:
+        raise _fail(name, "s2.settings", str(exc)) from None
+    full = asdict(p.settings)
+    return {"solver": p.solver, **full} if planner == "mpc" else full
+
+
+def _section(name: str, entry: Mapping, key: str) -> Mapping | None:
+    v = entry.get(key)
+    if v is not None and not isinstance(v, Mapping):
+        raise _fail(name, key, f"must be a mapping, got {type(v).__name__}")
+    return v
+
+
+def dagger_rounds(cfg: Mapping) -> int:
+    return int(((cfg.get("s1") or {}).get("dagger") or {}).get("rounds", 0))
+
+
+def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuration:
+    """One registry entry resolved against the config's defaults; errors name the field."""
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise ConfigurationError(f"configuration name {name!r}: use letters, digits and single hyphens "
+                                 "(it is a file name and a Snakemake wildcard)")
+    if not isinstance(entry, Mapping):
+        raise _fail(name, "<entry>", f"must be a mapping, got {type(entry).__name__}")
+    _unknown(name, "", entry, _TOP_KEYS)
+    label = entry.get("label")
+    if not isinstance(label, str) or not label.strip():
+        raise _fail(name, "label", "missing (the name the tables show, e.g. 'DMP-MPC (paper)')")
+    compare = entry.get("compare")
+    if compare is not None and compare not in PAPER_ROWS:
+        raise _fail(name, "compare", f"{compare!r} is not a row of the paper's Table 1 ({', '.join(PAPER_ROWS)})")
+    s1e, s2e, mce = (_section(name, entry, k) for k in ("s1", "s2", "mc"))
+    if s1e is None and s2e is None:
+        raise _fail(name, "s1", "a configuration needs an s1, an s2, or both")
+    s1 = s2 = mc = None
+    if s1e is not None:
+        _unknown(name, "s1.", s1e, _S1_KEYS)
+        teacher, stage = s1e.get("teacher"), s1e.get("stage")
+        if teacher not in TEACHERS:
+            raise _fail(name, "s1.teacher", f"missing or not one of {', '.join(TEACHERS)} (got {teacher!r})")
+        m = STAGE_RE.match(str(stage)) if stage is not None else None
+        if m is None:
+            raise _fail(name, "s1.stage", f"missing or not 'base' / 'daggerK' (got {stage!r})")
+        rounds = dagger_rounds(cfg)
+        if m.group(2) and int(m.group(2)) > rounds:
+            raise _fail(name, "s1.stage", f"{stage} is not built: s1.dagger.rounds is {rounds}")
+        opts = {**((cfg.get("s1") or {}).get("planner") or {}), **(_section(name, s1e, "planner") or {})}
+        s1 = S1Spec(teacher, str(stage), _s1_options(name, opts))
+    if s2e is not None:
+        _unknown(name, "s2.", s2e, _S2_KEYS)
+        planner = s2e.get("planner")
+        if planner not in S2_PLANNERS:
+            raise _fail(name, "s2.planner", f"missing or not one of {', '.join(S2_PLANNERS)} (got {planner!r})")
+        base = dict((cfg.get("s2") or {}).get(planner) or {})
+        s2 = S2Spec(planner, _s2_settings(name, planner, {**base, **(_section(name, s2e, "settings") or {})}))
+    if s1 is not None and s2 is not None:
+        if mce is None:
+            raise _fail(name, "mc", "a configuration with both s1 and s2 needs its metacognitive controller "
+                                    "(mc: {mode, warm, handover})")
+        for k in ("mode", "warm", "handover"):
+            if k not in mce:
+                raise _fail(name, f"mc.{k}", "missing")
+        if mce["mode"] not in MODES:
+            raise _fail(name, "mc.mode", f"not one of {', '.join(MODES)} (got {mce['mode']!r})")
+        if not isinstance(mce["warm"], bool):
+            raise _fail(name, "mc.warm", f"must be true or false (got {mce['warm']!r})")
+        values = {**(cfg.get("dual") or {}), **{k: v for k, v in mce.items() if k not in _MC_KEYS}}
+        try:
+            settings = _dual_settings(name, values)
+        except TypeError as exc:
+            raise _fail(name, "mc", str(exc)) from None
+        mc = MCSpec(mce["mode"], mce["warm"], settings)
+        try:  # the DualPlanner's own checks (ranges, combinations), without building S1 or S2
+            from .planners.dual import DualPlanner
+
+            DualPlanner(None, None, mode=mc.mode, warm=mc.warm, name=name, **mc.settings)
+        except ValueError as exc:
+            raise _fail(name, "mc", str(exc)) from None
+    elif mce is not None:
+        raise _fail(name, "mc", "only a configuration with both s1 and s2 has a metacognitive controller")
+    return Configuration(name, label.strip(), s1, s2, mc, compare)
+
+
+def registry(cfg: Mapping) -> dict[str, Configuration]:
+    """Name -> Configuration, in the config's order; null entries (dropped by an overlay) are skipped."""
+    entries = cfg.get("configurations")
+    if not isinstance(entries, Mapping) or not entries:
+        raise ConfigurationError("config key 'configurations': missing or empty (the registry of planners)")
+    reg = {n: parse_configuration(n, e, cfg) for n, e in entries.items() if e is not None}
+    if not reg:
+        raise ConfigurationError("config key 'configurations': every entry is null")
+    labels = [c.label for c in reg.values()]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        raise ConfigurationError(f"config key 'configurations': label {dup[0]!r} is used twice")
+    for key in ("ablation",):
+        for n in cfg.get(key) or []:
+            if n not in reg:
+                raise ConfigurationError(f"config key '{key}': {n!r} is not a configuration "
+                                         f"(known: {', '.join(reg)})")
+    return reg
+
+
+def s2_partner(conf: Configuration, reg: Mapping[str, Configuration]) -> Configuration | None:
+    """The S2-alone configuration with exactly this dual configuration's S2 (DMP-MPC -> MPC)."""
+    if conf.mc is None:
+        return None
+    return next((c for c in reg.values() if c.kind == "S2" and c.s2 == conf.s2), None)
+
+
+def cold_partner(conf: Configuration, reg: Mapping[str, Configuration]) -> Configuration | None:
+    """For a warm-starting configuration, the one identical but for the warm start (Table 5)."""
+    if conf.mc is None or not conf.mc.warm:
+        return None
+    want = replace(conf.mc, warm=False)
+    return next((c for c in reg.values() if c.mc == want and c.s1 == conf.s1 and c.s2 == conf.s2), None)
+
+
+def make_configuration(name: str, cfg: Mapping, model: Any = None) -> Any:
+    """A planner by its registry name (``cfg`` holds the registry: a loaded config)."""
+    reg = registry(cfg)
+    if name not in reg:
+        raise ConfigurationError(f"unknown configuration {name!r}; the config's registry has {', '.join(reg)}")
+    return reg[name].build(model)

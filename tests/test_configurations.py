@@ -1,0 +1,146 @@
+"""The configuration registry: entries resolve against the config's defaults, build the
+planners they describe, and bad entries fail naming the configuration and the field."""
+from __future__ import annotations
+
+import copy
+import inspect
+
+import pytest
+import torch
+
+from dualmp.configurations import (ConfigurationError, cold_partner, make_configuration, registry, s2_partner)
+from dualmp.solve import S1_PLANNER_DEFAULTS
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from dualmp.learning.model import ModelConfig, S1Policy
+    from dualmp.learning.train import make_checkpoint, save_checkpoint
+
+    torch.manual_seed(0)
+    m = S1Policy(ModelConfig())
+    p = tmp_path_factory.mktemp("s1") / "base.pt"
+    save_checkpoint(make_checkpoint(m, {}, {}), p)
+    return p
+
+
+def test_registry_is_the_config_mapping_in_order(paper_cfg, test_cfg):
+    reg = registry(paper_cfg)
+    assert list(reg) == list(paper_cfg["configurations"])
+    # the overlay drops the middle ablation rungs (null) and adds its own configuration
+    t = registry(test_cfg)
+    assert "DMP-MPC-abl2" not in t and "DMP-CBF-Gate" in t and t["DMP-CBF-Gate"].mc.mode == "gate"
+    assert set(test_cfg["ablation"]) <= set(t)
+
+
+def test_s1_defaults_are_the_planners_own():
+    from dualmp.planners.neural import NeuralPlanner
+
+    params = inspect.signature(NeuralPlanner.__init__).parameters
+    assert S1_PLANNER_DEFAULTS == {k: params[k].default for k in S1_PLANNER_DEFAULTS}
+
+
+def test_paper_profile_planners_are_the_papers(paper_cfg, checkpoint):
+    from dualmp.planners.cbf import CBFPlanner
+    from dualmp.planners.dual import DualPlanner
+    from dualmp.planners.mpc import MPCPlanner
+    from dualmp.planners.neural import NeuralPlanner
+
+    reg = registry(paper_cfg)
+    for name, s2cls, warm in (("DMP-CBF-paper", CBFPlanner, False), ("DMP-MPC-paper", MPCPlanner, False),
+                              ("DMP-Warm-paper", MPCPlanner, True)):
+        c = reg[name]
+        assert c.s1.stage == "base"  # behaviour cloning on the bootstrap demonstrations only: no DAgger stage
+        p = c.build(checkpoint)
+        assert isinstance(p, DualPlanner) and isinstance(p.s1, NeuralPlanner) and isinstance(p.s2, s2cls)
+        assert p.s1.capture_radius == 0.0 and p.s1.escape is False
+        assert p.handover == "restart" and p.mode == "mc" and p.warm is warm and p.name == name
+    nn = reg["NN-paper"].build(checkpoint)
+    assert isinstance(nn, NeuralPlanner) and nn.capture_radius == 0.0 and not nn.escape
+    assert reg["NN-paper"].s1.stage == "base"
+    # ours: DAgger stage, capture, escape tier, interleave with deadline rules
+    ours = reg["DMP-MPC"].build(checkpoint)
+    assert reg["DMP-MPC"].s1.stage == "dagger1"
+    assert ours.s1.capture_radius == paper_cfg["s1"]["planner"]["capture_radius"] > 0 and ours.s1.escape
+    assert ours.handover == "interleave" and ours.deadline_pace == paper_cfg["dual"]["deadline_pace"] > 0
+    assert isinstance(reg["CBF"].build(), CBFPlanner) and isinstance(reg["MPC"].build(), MPCPlanner)
+
+
+def test_model_paths_and_partners(paper_cfg):
+    reg = registry(paper_cfg)
+    assert reg["DMP-MPC"].model_path("LS") == "data/models/LS/mpc/dagger1.pt"
+    assert reg["NN-paper"].model_path("BT") == "data/models/BT/cbf/base.pt"
+    assert reg["MPC"].model_path("LS") is None
+    assert s2_partner(reg["DMP-MPC-paper"], reg).name == "MPC" and s2_partner(reg["DMP-CBF"], reg).name == "CBF"
+    assert s2_partner(reg["NN"], reg) is None
+    assert cold_partner(reg["DMP-Warm"], reg).name == "DMP-MPC"
+    assert cold_partner(reg["DMP-Warm-paper"], reg).name == "DMP-MPC-paper"
+    assert cold_partner(reg["DMP-MPC"], reg) is None
+
+
+def test_settings_are_complete_and_hashed(paper_cfg):
+    reg = registry(paper_cfg)
+    a, b = reg["DMP-MPC"], reg["DMP-MPC-abl4"]
+    assert a.settings()["s2"]["settings"]["solver"] == "fatrop"  # complete: defaults filled in
+    assert a.settings_hash != b.settings_hash and len(a.settings_hash) == 12
+    assert registry(copy.deepcopy(paper_cfg))["DMP-MPC"].settings_hash == a.settings_hash
+    # a changed default reaches every configuration that inherits it, and only those
+    cfg = copy.deepcopy(paper_cfg)
+    cfg["dual"]["repair_steps"] = 30
+    r2 = registry(cfg)
+    assert r2["DMP-MPC"].settings_hash != a.settings_hash and r2["MPC"].settings_hash == reg["MPC"].settings_hash
+    v = a.with_mc(handover="restart")
+    assert v.mc.settings["handover"] == "restart" and v.s1 == a.s1 and v.name == a.name
+
+
+def _with(cfg, name, entry):
+    c = copy.deepcopy(cfg)
+    c["configurations"][name] = entry
+    return c
+
+
+@pytest.mark.parametrize("entry, field", [
+    ({"s1": {"teacher": "cbf", "stage": "base"}}, "label"),
+    ({"label": "X", "s1": {"stage": "base"}}, "s1.teacher"),
+    ({"label": "X", "s1": {"teacher": "cbf"}}, "s1.stage"),
+    ({"label": "X", "s1": {"teacher": "cbf", "stage": "dagger7"}}, "s1.stage"),
+    ({"label": "X", "s1": {"teacher": "cbf", "stage": "base", "planner": {"capture": 1}}}, "s1.planner.capture"),
+    ({"label": "X", "s2": {"planner": "rrt"}}, "s2.planner"),
+    ({"label": "X", "s2": {"planner": "mpc", "settings": {"horizn": 5}}}, "s2.settings"),
+    ({"label": "X", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"}}, "mc"),
+    ({"label": "X", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"},
+      "mc": {"mode": "mc", "warm": False}}, "mc.handover"),
+    ({"label": "X", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"},
+      "mc": {"mode": "mc", "warm": False, "handover": "interleave", "repair_stepz": 3}}, "mc.repair_stepz"),
+    ({"label": "X", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"},
+      "mc": {"mode": "mc", "warm": False, "handover": "sideways"}}, "mc"),
+    ({"label": "X"}, "s1"),
+    ({"label": "X", "s2": {"planner": "cbf"}, "bogus": 1}, "bogus"),
+])
+def test_bad_entries_name_the_configuration_and_field(paper_cfg, entry, field):
+    with pytest.raises(ConfigurationError) as e:
+        registry(_with(paper_cfg, "MY-ARM", entry))
+    msg = str(e.value)
+    assert "'MY-ARM'" in msg and f"'{field}'" in msg, msg
+
+
+def test_bad_names_and_ablation(paper_cfg):
+    with pytest.raises(ConfigurationError, match="letters, digits"):
+        registry(_with(paper_cfg, "my arm", {"label": "X", "s2": {"planner": "cbf"}}))
+    cfg = copy.deepcopy(paper_cfg)
+    cfg["ablation"] = ["DMP-MPC-paper", "DMP-NOPE"]
+    with pytest.raises(ConfigurationError, match="'DMP-NOPE' is not a configuration"):
+        registry(cfg)
+    with pytest.raises(ConfigurationError, match="unknown configuration 'DMP-RRT'"):
+        make_configuration("DMP-RRT", paper_cfg)
+    with pytest.raises(ValueError, match="needs an S1 checkpoint taught by MPC"):
+        make_configuration("DMP-MPC", paper_cfg)
+
+
+def test_cli_solve_rejects_an_unknown_configuration(tmp_path, root, capsys):
+    from dualmp.cli import main
+
+    rc = main(["solve", "--instances", str(tmp_path / "x.parquet"), "--planner", "DMP-NOPE", "--config",
+               str(root / "config/config.yaml"), "--out", str(tmp_path / "r.parquet")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "'DMP-NOPE'" in err[0] and "DMP-MPC-paper" in err[0]
