@@ -1,4 +1,4 @@
-# dualmp: the whole benchmark as one DAG (DESIGN §1).  Thin on purpose: the
+# dualmp: the whole benchmark as one DAG (docs/spec.md §Pipeline).  Thin on purpose: the
 # stages live in workflow/rules/*.smk and every rule calls the `dualmp` CLI.
 from snakemake.utils import min_version, validate
 

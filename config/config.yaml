@@ -1,4 +1,4 @@
-# Paper scale (DESIGN §3): 100 / 500 / 500 instances per family, seeds 7 / 8 / 700.
+# Paper scale (docs/spec.md §Splits and seeds): 100 / 500 / 500 instances per family, seeds 7 / 8 / 700.
 families: [LS, DC, SW, MB, LSM, BT]
 
 splits:

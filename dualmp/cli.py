@@ -252,7 +252,7 @@ def cmd_dagger(a: argparse.Namespace) -> None:
 
 
 def cmd_probe_gather(a: argparse.Namespace) -> None:
-    """One (family, teacher)'s probe results per stage -> probe.parquet (DESIGN §7)."""
+    """One (family, teacher)'s probe results per stage -> probe.parquet (docs/data.md)."""
     from .reports.continual import probe_frame
 
     files = {}

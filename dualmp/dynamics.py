@@ -1,6 +1,6 @@
 """Drift dynamics x' = u + f(x), one definition for numpy, CasADi and torch.
 
-Every regime of DESIGN §3 is a special case of one parametric field
+Every regime of docs/spec.md §Drift regimes is a special case of one parametric field
 
     f(x, y) = (-a·tanh x + c_sy·sin y + c_y·y,
                -b·tanh y + c_sx·sin x + c_x·x)

@@ -1,4 +1,4 @@
-"""The six benchmark families (DESIGN §3), deterministic per (family, split seed, index).
+"""The six benchmark families (docs/spec.md §Families), deterministic per (family, split seed, index).
 
 Each generator draws one layout from an rng; `generate_instance` redraws until
 the layout is valid (start and goal clear of every rectangle by more than the
@@ -171,7 +171,7 @@ GENERATORS: dict[str, Callable[[np.random.Generator, dict], Layout | None]] = {
 
 
 def draw_drift(rng: np.random.Generator, regimes: list[str], p: dict) -> Drift:
-    """One drift regime and its parameters (DESIGN §3 ranges, from the config)."""
+    """One drift regime and its parameters (docs/spec.md §Drift regimes, ranges from the config)."""
     regime = regimes[int(rng.integers(len(regimes)))]
     q = p[regime]
     if regime == "sink":

@@ -1,9 +1,9 @@
 """Scoring of rollouts and scenarios: strict verification, correctness, difficulty, quality Q.
 
-Everything here judges the *executed* trajectory only (DESIGN §4): the planner's
+Everything here judges the *executed* trajectory only (docs/spec.md §Success): the planner's
 own status is never trusted, and nothing is appended to the trajectory.  The
 definitions follow the paper (§Metacognitive Module, §Experimental Evaluation)
-with the constants of DESIGN §5; where the paper is vague the choice is stated
+with the constants of docs/spec.md §Metrics; where the paper is vague the choice is stated
 in the docstring of the function that makes it.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from .geometry import in_bounds, min_signed_distance, path_clearance, rect_area
 from .routing import reference_route
 from .scenario import Scenario
 
-ETA_MIN = 1e-6  # floor of every quality component (DESIGN §5)
+ETA_MIN = 1e-6  # floor of every quality component (docs/spec.md §Quality)
 N_COL_CAP = 10  # bound of the collision count in the soft correctness
 START_TOL = 1e-6  # a trajectory must begin at the scenario's start (metres)
 
@@ -25,7 +25,7 @@ START_TOL = 1e-6  # a trajectory must begin at the scenario's start (metres)
 # ---------------------------------------------------------------- verification
 @dataclass(frozen=True)
 class Verification:
-    """Outcome of the strict check of one executed trajectory (DESIGN §4).
+    """Outcome of the strict check of one executed trajectory (docs/spec.md §Success).
 
     `collision_free` means no swept-disc contact with an obstacle *and* no state
     outside the workspace (both count in `n_collisions`); `obstacle_free` is the
@@ -309,7 +309,7 @@ ROLLOUT_COLUMNS = (
 
 
 def evaluate_rollout(scenario: Scenario, rollout, lambda_col: float = 5.0) -> dict:
-    """The result columns of DESIGN §7 that depend only on the rollout (ROLLOUT_COLUMNS).
+    """The result columns of docs/data.md that depend only on the rollout (ROLLOUT_COLUMNS).
 
     Success comes from `verify` alone: a rollout that says "reached" but fails
     verification keeps its status and gets success False (the error column says

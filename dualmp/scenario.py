@@ -1,4 +1,4 @@
-"""The planning query (a Scenario) and its Parquet row form (DESIGN §7)."""
+"""The planning query (a Scenario) and its Parquet row form (docs/data.md)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -122,7 +122,7 @@ def solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
 
 
 def result_row(sc: Scenario, ro: Rollout, planner: str, extra: dict[str, Any] | None = None) -> dict:
-    """The result columns of DESIGN §7 for one instance (strictly re-verified)."""
+    """The result columns of docs/data.md for one instance (strictly re-verified)."""
     ev = evaluate_rollout(sc, ro)
     is_s1 = ro.source == "S1"
     row = {

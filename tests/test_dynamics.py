@@ -1,4 +1,4 @@
-"""Tests of dualmp.dynamics: the four drift regimes of DESIGN §3, the Euler step
+"""Tests of dualmp.dynamics: the four drift regimes of docs/spec.md §Drift regimes, the Euler step
 x_{t+1} = x_t + dt·(clip(u) + f(x_t)), and agreement of the numpy, CasADi and
 torch implementations."""
 from __future__ import annotations
@@ -18,9 +18,9 @@ DT = 0.075
 U_MAX = 3.0
 
 
-# ---------------------------------------------------------------- DESIGN §3, written out by hand
+# ---------------------------------------------------------------- docs/spec.md §Drift regimes, written out by hand
 def f_design(regime: str, p: dict, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The drift field exactly as DESIGN §3 states it (independent of dynamics._field)."""
+    """The drift field exactly as docs/spec.md §Drift regimes states it (independent of dynamics._field)."""
     if regime == "sink":
         a, b, s = p["a"], p["b"], p["shear"]
         return -a * np.tanh(x) + s * np.sin(y), -b * np.tanh(y) - 0.5 * s * np.sin(x)
@@ -37,7 +37,7 @@ def f_design(regime: str, p: dict, x: np.ndarray, y: np.ndarray) -> tuple[np.nda
 
 
 def sample_params(regime: str, rng: np.random.Generator) -> dict:
-    """Parameters from the DESIGN §3 ranges."""
+    """Parameters from the ranges of docs/spec.md §Drift regimes."""
     if regime == "sink":
         return dict(a=rng.uniform(0.25, 0.85), b=rng.uniform(0.25, 0.85), shear=rng.uniform(-0.6, 0.6))
     if regime in ("rotate_cw", "rotate_ccw"):
@@ -196,7 +196,7 @@ def test_rollout_matches_repeated_steps():
 
 
 def _jacobian_x(regime: str, p: dict, x: float, y: float) -> np.ndarray:
-    """∂f/∂(x, y) from the DESIGN formulas, by hand."""
+    """∂f/∂(x, y) from the formulas of docs/spec.md §Drift regimes, by hand."""
     sech2 = lambda v: 1.0 / math.cosh(v) ** 2  # noqa: E731
     if regime == "sink":
         a, b, s = p["a"], p["b"], p["shear"]

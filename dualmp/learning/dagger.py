@@ -1,6 +1,6 @@
 """DAgger relabelling: System-2 corrections on the states System-1 itself visits.
 
-Paper §Continual learning and DESIGN §6: on an instance where S1's rollout is
+Paper §Continual learning and docs/spec.md §DAgger: on an instance where S1's rollout is
 rejected, ``states`` states evenly spaced along that rollout are each solved by
 the arm's S2 teacher from that state; every successful S2 solution becomes a
 demonstration trajectory (one row per state–control pair, ``traj_id``

@@ -1,4 +1,4 @@
-"""Demonstrations: rows of successful teacher rollouts (DESIGN §7).
+"""Demonstrations: rows of successful teacher rollouts (docs/data.md).
 
 ``data/demos/{family}/{teacher}.parquet`` has one row per state–control pair:
 instance_id, family, teacher, step (0..T-1), x, y (state at that step),

@@ -1,4 +1,4 @@
-"""The four inputs of the System-1 policy (paper §Neural S1, DESIGN §6).
+"""The four inputs of the System-1 policy (paper §Neural S1, docs/spec.md §S1 policy).
 
 * context c_t: the last ``CONTEXT_LEN`` positions (oldest first, the current
   one last) in the local frame: origin at the robot, x along the heading.

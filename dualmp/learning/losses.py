@@ -1,4 +1,4 @@
-"""The S1 training objective (paper §Neural S1, DESIGN §6).
+"""The S1 training objective (paper §Neural S1, docs/spec.md §S1 policy).
 
     L = λ_u ℓ_u + λ_x ℓ_x + λ_dir ℓ_dir + λ_spd ℓ_spd + λ_prog ℓ_prog        (every batch)
       + λ_roll ℓ_roll + λ_smo ℓ_smo + λ_obs ℓ_obs          (8-step rollout, every 8th batch)
@@ -18,7 +18,7 @@ Scales (the paper gives none; ours make every term dimensionless and O(1)):
 * ℓ_smo: squared control change per step along the rollout (the first one
   relative to the expert's previous control), in units of u_max.
 * ℓ_obs: squared hinge max(0, m − (d − r))/m on the gap between the robot disc
-  and the nearest rectangle, m = 0.2 m (the CBF margin of DESIGN §6).
+  and the nearest rectangle, m = 0.2 m (the CBF margin of docs/spec.md §CBF).
 """
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ Inputs are raw features (``features.compute_features``); the network normalises
 them with statistics stored as buffers (so they travel in the state dict) and
 outputs a *normalised* control change Δu in the local frame; ``delta_u``
 de-normalises it.  The caller adds it (rotated to the world frame) to the
-previous control (DESIGN §6).
+previous control (docs/spec.md §S1 policy).
 
 The forward pass calls ``torch.nn.functional`` on the parameters directly:
 at batch one, per-module call overhead dominates eager inference.

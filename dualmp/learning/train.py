@@ -8,7 +8,7 @@ rollout every 8 supervised batches, best-validation checkpoint.
 Learning rate: the appendix lists 1e-4 for all S1 training.  We use 1e-3 for
 the base model (``DEFAULT_TRAIN_CONFIG``): 35 epochs over ~4k rows (LS) are
 only ~2k AdamW steps, too few at 1e-4 to fit the demonstrations (docs/s1.md
-has the comparison); continual-learning blocks pass ``lr=1e-4`` (DESIGN §6),
+has the comparison); continual-learning blocks pass ``lr=1e-4`` (the paper's Appendix),
 where the small rate keeps the fine-tuned policy close to its warm start.
 
 Targets: the network predicts the change of the control relative to the

@@ -1,4 +1,4 @@
-"""System-2 CBF-QP safety filter (the paper's `safe_control`, DESIGN §6).
+"""System-2 CBF-QP safety filter (the paper's `safe_control`, docs/spec.md §CBF).
 
 Each step solves   min ½‖u − u_ref‖²   s.t.  one barrier row per nearby
 rectangle, the workspace rows and |u_i| ≤ u_max, with piqp through qpsolvers.
@@ -59,7 +59,7 @@ from .base import Rollout, run_closed_loop
 
 @dataclass
 class CBFSettings:
-    """Knobs of the CBF-QP; defaults are the authors' (DESIGN §6) unless noted."""
+    """Knobs of the CBF-QP; defaults are the authors' (docs/spec.md §CBF) unless noted."""
 
     barrier: str = "distance"  # "distance" (exact signed distance; ours) or "superellipse" (authors)
     exponent: float = 10.0  # superellipse exponent p

@@ -577,7 +577,7 @@ def make_configuration(name: str, cfg: dict | None = None, model_paths: dict[str
 # ---------------------------------------------------------------- result rows
 def dual_result_row(sc: Scenario, rollout: Rollout, outcome: DualOutcome | None = None,
                     planner_name: str | None = None) -> dict:
-    """The result row of DESIGN §7 for any planner's rollout.
+    """The result row of docs/data.md for any planner's rollout.
 
     With a DualOutcome (given, or stored by DualPlanner in ``rollout.stats``):
     escalated = S2 was called, s1_ms / s2_ms the two stages, runtime_ms = their

@@ -1,6 +1,6 @@
 """Nonlinear MPC System-2: a CasADi NLP built once per process, re-solved every step.
 
-Formulation (DESIGN §6, the authors' acados settings as the starting point):
+Formulation (docs/spec.md §MPC, the authors' acados settings as the starting point):
 
 * state z = [x, y, u_x, u_y] (position and the control last applied), stage
   input v = [du_x, du_y, s]: the control rate |du| <= du_max and one obstacle
@@ -76,7 +76,7 @@ _SAMPLES = np.linspace(0.0, 1.0, 5)
 
 @dataclass(frozen=True)
 class MPCSettings:
-    """Tunable MPC settings; defaults follow DESIGN §6 unless marked (ours)."""
+    """Tunable MPC settings; defaults follow docs/spec.md §MPC unless marked (ours)."""
 
     horizon: int = 20
     du_max: float = 12.0

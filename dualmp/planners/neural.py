@@ -4,7 +4,7 @@ Per step: every ``hold`` steps the network proposes a control (previous
 control + Δu, features from ``learning.features.compute_features``) that is
 held; each step the one-step safety filter passes the proposal or replaces it.
 
-Safety filter (paper §Neural S1, DESIGN §6): candidates in tiers
+Safety filter (paper §Neural S1, docs/spec.md §S1 safety filter): candidates in tiers
 
     1. the proposal
     2. the proposal rotated by ±15°, ±30°, …, ±90°

@@ -3,7 +3,7 @@
 Input: one result file per (family, teacher, stage) from ``dualmp solve
 --planner NN`` on the probe split, stages ``Base`` (the bootstrap model) and
 ``B0``…``B{n-1}`` (after each block).  Output: the per-(family, teacher)
-``probe.parquet`` of DESIGN §7 (one row per stage × probe instance), Table 4
+``probe.parquet`` of docs/data.md (one row per stage × probe instance), Table 4
 (success % per stage, Δ = last − Base, ΔQ = the change in mean Q of
 successful rollouts) as Markdown, CSV (with Wilson 95 % intervals) and LaTeX,
 and the two figures (success and quality against the stage).

@@ -42,7 +42,7 @@ REQUIRED = ("instance_id", "planner", "success", "solved_by", "escalated", "runt
 COLD, WARM = "DMP-MPC", "DMP-Warm"
 
 # ------------------------------------------------------------------ the paper's published numbers
-# Typed from the paper (DualMP.txt, Tables 2, 3 and 5), NOT computed here: they
+# Typed from the paper (Dual Process Motion Planning, Tables 2, 3 and 5), NOT computed here: they
 # are the reference our numbers are compared with in comparison.md.
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "NN": dict(success_pct=36.4, rt_mean_ms=230, rt_p90_ms=305, q_mean=0.601, q_p90=0.817, s1_solves=182, s2_solves=0),
@@ -464,7 +464,7 @@ def write_comparison(t2: dict, t3: dict, t5: dict | None, res: dict, out_dir: Pa
          "value lies inside our interval.",
          "",
          "Expect differences: our success is strict (swept robot disc on every segment, nothing appended, "
-         "DESIGN §4), our instances are all solvable, η_clear measures the disc gap, and runtimes come "
+         "docs/deviations.md), our instances are all solvable, η_clear measures the disc gap, and runtimes come "
          "from a 2-core machine (the paper: a 40-core Xeon).",
          ""]
     if tuple(fams) != PAPER_FAMILIES:
