@@ -52,7 +52,7 @@ REQUIRED = ("instance_id", "planner", "success", "solved_by", "escalated", "runt
             "quality_authors")
 
 # ------------------------------------------------------------------ the paper's published numbers
-# Typed from the paper (DualMP.txt, Tables 2, 3 and 5), NOT computed here: they
+# Typed from the paper (Dual Process Motion Planning, Tables 2, 3 and 5), NOT computed here: they
 # are the reference our numbers are compared with in comparison.md.
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "NN": dict(success_pct=36.4, rt_mean_ms=230, rt_p90_ms=305, q_mean=0.601, q_p90=0.817, s1_solves=182, s2_solves=0),
