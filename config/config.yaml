@@ -172,6 +172,17 @@ configurations:
     s1: {teacher: mpc, stage: dagger1}
     s2: {planner: mpc}
     mc: {mode: mc, warm: true, handover: interleave}
+  # (ours, beyond the paper) the cross-teacher arms: each S2 with the S1 the other S2 taught
+  DMP-CBF-xt:
+    label: DMP-CBF (MPC-taught S1)
+    s1: {teacher: mpc, stage: dagger1}
+    s2: {planner: cbf}
+    mc: {mode: mc, warm: false, handover: interleave}
+  DMP-MPC-xt:
+    label: DMP-MPC (CBF-taught S1)
+    s1: {teacher: cbf, stage: dagger1}
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: false, handover: interleave}
   # the paper's Table 1 as the paper describes it: S1 by behaviour cloning on
   # the bootstrap demonstrations only, no terminal capture, the paper's filter
   # tiers; the MC escalates to S2 solving from the start (DMP-Warm: warm-started

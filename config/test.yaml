@@ -28,6 +28,8 @@ configurations:
   DMP-MPC-abl2: null
   DMP-MPC-abl3: null
   DMP-MPC-abl4: null
+  DMP-CBF-xt: null
+  DMP-MPC-xt: null
   DMP-CBF-Gate:
     label: DMP-CBF-Gate
     s1: {teacher: cbf, stage: dagger1}

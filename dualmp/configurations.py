@@ -271,11 +271,16 @@ def s2_partner(conf: Configuration, reg: Mapping[str, Configuration]) -> Configu
 
 
 def cold_partner(conf: Configuration, reg: Mapping[str, Configuration]) -> Configuration | None:
-    """For a warm-starting configuration, the one identical but for the warm start (Table 5)."""
+    """For a warm-starting configuration, the one identical but for the warm start and its
+    confidence gate (Table 5: always-warm and gated-warm rows beside the same cold one)."""
     if conf.mc is None or not conf.mc.warm:
         return None
-    want = replace(conf.mc, warm=False)
-    return next((c for c in reg.values() if c.mc == want and c.s1 == conf.s1 and c.s2 == conf.s2), None)
+
+    def cold(mc: MCSpec) -> tuple:
+        return mc.mode, {k: v for k, v in mc.settings.items() if k != "warm_confidence"}
+
+    return next((c for c in reg.values() if c.mc is not None and not c.mc.warm and cold(c.mc) == cold(conf.mc)
+                 and c.s1 == conf.s1 and c.s2 == conf.s2), None)
 
 
 def make_configuration(name: str, cfg: Mapping, model: Any = None) -> Any:

@@ -183,6 +183,20 @@ def test_warm_passes_the_rejected_s1_states():
     assert out.warm_started
 
 
+@pytest.mark.parametrize("gate, warm", [(0.0, True), (0.3, True), (0.31, False), (1.5, False)])
+def test_confidence_gated_warm_start(gate, warm):
+    """warm_confidence 0 is always-warm (the paper's DMP-Warm); above 1 it is cold, call for call."""
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached")
+    ro, out = DualPlanner(s1(THROUGH, conf=0.3), s2, warm=True, warm_confidence=gate).plan_with_outcome(sc)
+    assert out.warm_started is warm and (s2.calls[0]["warm_start"] is not None) is warm
+    cold = Scripted("MPC", AROUND, "reached")
+    ref_ro, ref = DualPlanner(s1(THROUGH, conf=0.3), cold, warm=warm).plan_with_outcome(sc)
+    assert (s2.calls[0]["warm_start"] is None) == (cold.calls[0]["warm_start"] is None)
+    np.testing.assert_array_equal(ro.states, ref_ro.states)
+    assert (out.solved_by, out.escalated, out.returned) == (ref.solved_by, ref.escalated, ref.returned)
+
+
 def test_time_model_is_local_in_difficulty():
     m = S2TimeModel(k=2, quantile=0.5)
     assert m.estimate(1.0) is None

@@ -162,6 +162,9 @@ class DualSettings:
     #                              of the steps left (at deadline_pace; 0: off)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
+    # (ours) a warm-starting configuration warm-starts S2 only from a rejected S1 rollout whose
+    # confidence is at least this (0: always, the paper's DMP-Warm; above 1: never, i.e. cold)
+    warm_confidence: float = 0.0
 
 
 # ---------------------------------------------------------------- planner
@@ -199,7 +202,8 @@ class DualPlanner:
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
                  max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
-                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0) -> None:
+                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0,
+                 warm_confidence: float = 0.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -231,6 +235,9 @@ class DualPlanner:
             raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
         self.s1, self.s2 = s1, s2
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
+        if not warm_confidence >= 0:
+            raise ValueError(f"warm_confidence must be >= 0, got {warm_confidence}")
+        self.warm_confidence = float(warm_confidence)
         self.time_quantile, self.time_neighbours = float(time_quantile), int(time_neighbours)
         self.budget_factor = float(budget_factor)
         s2n = getattr(s2, "name", type(s2).__name__)
@@ -288,6 +295,10 @@ class DualPlanner:
             name = getattr(planner, "name", type(planner).__name__)
             return Rollout(sc.start[None], np.zeros((0, 2)), "error", name, time.perf_counter() - t0, {},
                            f"{exc.__class__.__name__}: {exc}", confidence=0.0)
+
+    def _warm_from(self, confidence: float) -> bool:
+        """Warm-start S2 from this rejected S1 rollout? (the confidence gate, ours)"""
+        return self.warm and confidence >= self.warm_confidence
 
     def _prepare_s2(self, sc: Scenario) -> None:
         prep = getattr(self.s2, "prepare", None)
@@ -388,7 +399,7 @@ class DualPlanner:
 
         t1 = time.perf_counter()
         out.s1_ms = 1e3 * (t1 - t0) - out.s2_ms
-        warm = np.array(ro1.states, dtype=float) if self.warm and len(ro1.states) > 1 else None
+        warm = np.array(ro1.states, dtype=float) if self._warm_from(conf1) and len(ro1.states) > 1 else None
         out.escalated, out.warm_started = True, warm is not None
         ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
         ok2, c2 = _score(sc, ro2)
@@ -457,7 +468,7 @@ class DualPlanner:
                 xs.append(cut_states[: k + 1] if not xs else cut_states[1: k + 1])
                 us.append(cut_controls[:k])
                 # DMP-Warm: S2 is warm-started from the rejected part of S1's rollout, from the cut on
-                rejected = cut_states[k:] if self.warm and len(cut_states) - k > 1 else None
+                rejected = cut_states[k:] if self._warm_from(out.s1_confidence) and len(cut_states) - k > 1 else None
                 s_at, left = float(prog[k]), left - k
                 out.s1_steps += k
                 s2_only = s2_only or gained < self.progress_gain or out.repairs >= self.max_repairs

@@ -259,3 +259,4 @@ properties:
       first_window: {type: integer, minimum: 0}
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
+      warm_confidence: {type: number, minimum: 0}
