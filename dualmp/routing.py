@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from .geometry import Bounds, as_rects, in_bounds, min_signed_distance, segments_clear_of_rects
+from .geometry import (Bounds, as_rects, in_bounds, min_signed_distance, segment_rect_distance,
+                       segments_clear_of_rects, signed_distance)
 
 ARC_STEP = math.radians(15.0)
 
@@ -240,6 +241,46 @@ def guidance_route(scenario, clearance: float = 0.45) -> Route | None:
         return None
 
     return scenario.cached(f"guidance_route_{clearance:.4f}", make)
+
+
+def _anchor(p: np.ndarray, rects: np.ndarray, bounds, clearance: float, radius: float, body_radius: float) -> np.ndarray | None:
+    """The point nearest p, within `radius`, with `clearance` from every rectangle and
+    a straight line to p keeping body_radius (p itself when it already qualifies)."""
+    rho = np.linspace(0.0, radius, 9)[1:]
+    ang = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+    cand = np.concatenate([p[None], (p + rho[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)[None]).reshape(-1, 2)])
+    ok = in_bounds(cand, bounds) & (signed_distance(cand, rects).min(axis=1) >= clearance)
+    if ok.any():
+        ok &= segment_rect_distance(np.repeat(p[None], len(cand), 0), cand, rects).min(axis=1) >= body_radius
+    return cand[int(np.argmax(ok))] if ok.any() else None
+
+
+def anchored_route(scenario, clearance: float = 0.45) -> Route | None:
+    """A route for an end closer to a wall than the clearance: the shortest path with
+    that clearance (narrowed like `guidance_route`) between anchor points next to the
+    ends (within 0.6 m of the start, 0.8·goal_tol of the goal), joined to the true
+    ends by straight segments that keep the body radius.  `clearance` of the result
+    is the path's, not the joins'.  None when no anchors or no path exist."""
+
+    def make() -> Route | None:
+        r, rects = scenario.body_radius, scenario.obstacles
+        if len(rects) == 0:
+            return None
+        for c in (clearance, 0.5 * (clearance + r), r * 1.02):
+            c = max(c, r)
+            s = _anchor(scenario.start, rects, scenario.bounds, c, 0.6, r)
+            g = _anchor(scenario.goal, rects, scenario.bounds, c, 0.8 * scenario.goal_tol, r)
+            if s is None or g is None:
+                continue
+            rt = shortest_path(s, g, rects, scenario.bounds, c)
+            if rt is not None:
+                pts = np.vstack([scenario.start[None], rt.points, scenario.goal[None]])
+                keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+                pts = pts[keep]
+                return Route(pts, float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), c)
+        return None
+
+    return scenario.cached(f"anchored_route_{clearance:.4f}", make)
 
 
 # ---------------------------------------------------------------- polyline helpers

@@ -52,7 +52,7 @@ import qpsolvers
 from ..dynamics import drift_np
 from ..geometry import in_bounds, path_clearance, segment_rect_distance, signed_distance
 from ..metrics import verify
-from ..routing import arc_lengths, guidance_route, point_at, shortest_path
+from ..routing import anchored_route, arc_lengths, guidance_route, point_at, reference_route
 from ..scenario import Scenario
 from .base import Rollout, run_closed_loop
 
@@ -65,7 +65,8 @@ class CBFSettings:
     exponent: float = 10.0  # superellipse exponent p
     margin: float = 0.20  # inflation beyond the body radius
     adapt_margin: bool = True  # shrink the margin where the guidance route had to (narrow gaps)
-    min_margin: float = 0.01  # never shrink below this
+    min_margin: float = 0.01  # never shrink below this ...
+    tight_margin: float = 1e-4  # ... unless the route or the start has less room than that (then half the room, >= this)
     condition: str = "discrete"  # "discrete": h + dt∇h·(f+u) ≥ 0; "continuous": ∇h·(f+u) + γh ≥ 0
     gamma: float = 8.0  # class-K gain of the continuous form (γ·dt ≤ 1 keeps the guarantee)
     lookahead: float = 1.4  # m along the route
@@ -138,26 +139,16 @@ def distance_h(x: np.ndarray, rects: np.ndarray, inflate_by: float) -> tuple[np.
 
 
 # ---------------------------------------------------------------- guidance
-def _anchor(p: np.ndarray, rects: np.ndarray, bounds, clearance: float, radius: float, body_radius: float) -> np.ndarray | None:
-    """The point nearest p, within `radius`, with `clearance` from every rectangle and
-    a straight line to p keeping body_radius (p itself when it already qualifies)."""
-    rho = np.linspace(0.0, radius, 9)[1:]
-    ang = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
-    cand = np.concatenate([p[None], (p + rho[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)[None]).reshape(-1, 2)])
-    ok = in_bounds(cand, bounds) & (signed_distance(cand, rects).min(axis=1) >= clearance)
-    if ok.any():
-        ok &= segment_rect_distance(np.repeat(p[None], len(cand), 0), cand, rects).min(axis=1) >= body_radius
-    return cand[int(np.argmax(ok))] if ok.any() else None
-
-
 def cbf_route(scenario: Scenario, clearance: float = 0.45) -> tuple[np.ndarray, float]:
     """Guidance polyline and its clearance.  routing.guidance_route needs both ends
     to have the clearance; when the goal (or start) lies closer to a wall than that,
-    route between anchor points next to them (within 0.8·goal_tol of the goal, 0.6 m
-    of the start) and join the true ends.  Last resort: the straight line."""
+    `routing.anchored_route` routes between anchor points next to them (within
+    0.8·goal_tol of the goal, 0.6 m of the start) and joins the true ends; where no
+    gap is wider than 2·1.02·r_body, the bare-disc reference route.  Last resort (no
+    path at all): the straight line."""
 
     def make() -> tuple[np.ndarray, float]:
-        r, rects = scenario.body_radius, scenario.obstacles
+        rects = scenario.obstacles
         if len(rects) == 0:
             return np.stack([scenario.start, scenario.goal]), clearance
         ends = np.stack([scenario.start, scenario.goal])
@@ -165,17 +156,9 @@ def cbf_route(scenario: Scenario, clearance: float = 0.45) -> tuple[np.ndarray, 
             route = guidance_route(scenario, clearance)
             if route is not None:
                 return route.points, route.clearance
-        for c in (clearance, 0.5 * (clearance + r), r * 1.02):
-            c = max(c, r)
-            s = _anchor(scenario.start, rects, scenario.bounds, c, 0.6, r)
-            g = _anchor(scenario.goal, rects, scenario.bounds, c, 0.8 * scenario.goal_tol, r)
-            if s is None or g is None:
-                continue
-            rt = shortest_path(s, g, rects, scenario.bounds, c)
-            if rt is not None:
-                pts = np.vstack([scenario.start[None], rt.points, scenario.goal[None]])
-                keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
-                return pts[keep], c
+        route = anchored_route(scenario, clearance) or reference_route(scenario)
+        if route is not None:  # the bare-disc route (clearance r_body) when no gap is wider
+            return route.points, route.clearance
         return np.stack([scenario.start, scenario.goal]), clearance
 
     return scenario.cached(f"cbf_route_{clearance:.4f}", make)
@@ -213,6 +196,8 @@ class CBFController:
                 room = min(room, float(signed_distance(scenario.start[None], self.rects).min()) - self.r)
             if room < margin:  # a gap (or the start) is narrower than the full inflation
                 margin = max(room - 0.005, st.min_margin)
+                if margin >= room:  # (ours) even min_margin would shut the gap or the start out:
+                    margin = max(0.5 * room, st.tight_margin)  # bend to half the room there is
         self.margin = margin
         self.inflate_by = self.r + margin
         if len(self.rects):

@@ -63,8 +63,9 @@ import numpy as np
 
 from .. import dynamics
 from ..dynamics import drift_casadi, drift_np, step_casadi, step_np
-from ..geometry import inflate, min_signed_distance, signed_distance
-from ..routing import Route, arc_lengths, guidance_route, point_at, project_window, reference_route, shortest_path
+from ..geometry import in_bounds, inflate, min_signed_distance, segment_rect_distance, segments_clear_of_rects, signed_distance
+from ..routing import (Route, anchored_route, arc_lengths, guidance_route, point_at, project_window, reference_route,
+                       shortest_path)
 from ..scenario import Scenario
 from .base import InfeasibleStep, LoopSettings, Rollout, run_closed_loop
 
@@ -108,6 +109,17 @@ class MPCSettings:
     max_fallback: int = 10  # consecutive failed solves tolerated (shifted plan)
     rescue_du_max: float = 80.0  # (ours) re-solve a failed step with this rate bound (2·u_max/dt: none)
     safety_check: bool = True  # (ours) reject a first control whose next segment collides
+    # (ours, docs/mpc.md "Inside the margin") where the route ahead comes closer than `margin`
+    # to a rectangle (a narrow gap, a start or goal by a wall) or the robot is more than
+    # soft_trigger inside it, solve the softened NLP (margins per stage and slot, growing from
+    # the current clearance by soft_growth per stage, never below r_body + soft_floor, with
+    # rows that keep whole segments clear); elsewhere the NLP above, unchanged
+    soften: bool = True
+    soft_floor: float = 3.0e-4
+    soft_growth: float = 0.03
+    soft_trigger: float = 0.01
+    route_gap: float = 2.0e-3  # the softened margin stays this far inside the route's clearance
+    escape: bool = True  # (ours) with no usable plan, take the exactly safe control nearest the pursuit one
     # compile the NLP functions with the system C compiler (cached on disk, see
     # build_nlp); DUALMP_MPC_JIT=0 turns the default off (e.g. for quick tests)
     jit: bool = field(default_factory=lambda: os.environ.get("DUALMP_MPC_JIT", "1") != "0")
@@ -132,6 +144,7 @@ class _Nlp:
     idx_v: np.ndarray  # (N, 3) indices of v_k in w
     build_time_s: float
     solver_name: str
+    tight: bool = False  # the softened variant: per-stage margins and exact segment rows (_build_nlp)
     dm_const: tuple = ()  # casadi.DM of lbg, ubg and zero multipliers (x, g)
 
     def __post_init__(self) -> None:
@@ -152,6 +165,25 @@ def _h_distance(p, rect, margin: float):
     outside = ca.sqrt(ca.fmax(qx, 0) ** 2 + ca.fmax(qy, 0) ** 2 + 1e-12)
     inside = ca.fmin(ca.fmax(qx, qy), 0)
     return outside + inside - margin
+
+
+def _segment_rows(a, b, rect, margin):
+    """Two rows whose both being >= 0 keeps the whole segment a-b at least `margin` from
+    the rectangle (cx, cy, half-width, half-height): the signed distance d is convex, so
+    its tangent plane at the midpoint m, l(p) = d(m) + ∇d(m)·(p − m), lies below it, and
+    l >= margin at both ends (the rows d(m) ± ∇d(m)·(b − a)/2 − margin) gives l >= margin,
+    hence d >= margin, on the whole segment.  Around a corner this is the exact chord
+    condition (∇d(m) is normal to the chord), along a wall it is the end-point condition."""
+    import casadi as ca
+
+    m = 0.5 * (a + b)
+    dx, dy = m[0] - rect[0], m[1] - rect[1]
+    qx, qy = ca.fabs(dx) - rect[2], ca.fabs(dy) - rect[3]
+    ox, oy = ca.fmax(qx, 0), ca.fmax(qy, 0)
+    outside = ca.sqrt(ox ** 2 + oy ** 2 + 1e-12)
+    d = outside + ca.fmin(ca.fmax(qx, qy), 0)
+    slope = (ox * ca.sign(dx) * (b[0] - a[0]) + oy * ca.sign(dy) * (b[1] - a[1])) / (2 * outside)
+    return d + slope - margin, d - slope - margin
 
 
 def _h_superellipse(p, rect, n: int):
@@ -213,9 +245,11 @@ def _solver_options(solver: str, S: MPCSettings, eq: list[bool]) -> tuple[str, d
     raise ValueError(f"unknown MPC solver {solver!r}; expected one of {SOLVERS}")
 
 
-def nlp_key(solver: str, settings: MPCSettings, dt: float) -> tuple:
-    """What identifies one built NLP: the solver, the NLP-shaping settings, dt."""
-    return (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
+def nlp_key(solver: str, settings: MPCSettings, dt: float, tight: bool = False) -> tuple:
+    """What identifies one built NLP: the solver, the NLP-shaping settings, dt (and
+    whether it is the softened variant)."""
+    key = (solver, repr({f: getattr(settings, f) for f in NLP_FIELDS}), float(dt))
+    return key + ("tight",) if tight else key
 
 
 def _cache_root() -> Path:
@@ -253,7 +287,7 @@ def _cache_path(key: tuple) -> Path:
 
     try:
         src = "".join(inspect.getsource(f) for f in (
-            build_nlp, _build_nlp, _solver_options, _jit_directory, _h_distance, _h_superellipse,
+            build_nlp, _build_nlp, _solver_options, _jit_directory, _h_distance, _h_superellipse, _segment_rows,
             mpc_step_function, step_casadi, drift_casadi, dynamics._field))
     except (OSError, TypeError):  # no source available: key on the file contents instead
         src = Path(__file__).read_bytes().hex() + Path(dynamics.__file__).read_bytes().hex()
@@ -261,14 +295,15 @@ def _cache_path(key: tuple) -> Path:
     return _cache_root() / f"mpc_{key[0]}_{digest}.casadi"
 
 
-def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
-    """The parametric MPC NLP for `solver`, cached for the process lifetime.
+def build_nlp(solver: str, settings: MPCSettings, dt: float, tight: bool = False) -> _Nlp:
+    """The parametric MPC NLP for `solver`, cached for the process lifetime
+    (`tight`: the softened variant of `_build_nlp`).
 
     With settings.jit the NLP functions are compiled by the system C compiler
     (once per machine, ~15-40 s) and the solver is stored under
     $DUALMP_CACHE_DIR (default ~/.cache/dualmp), so later processes load it in
     a fraction of a second; without a C compiler it falls back to the SX VM."""
-    key = nlp_key(solver, settings, dt)
+    key = nlp_key(solver, settings, dt, tight)
     if key in _CACHE:
         return _CACHE[key]
     t0 = time.perf_counter()
@@ -279,7 +314,7 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
         import casadi as ca
 
         path = _cache_path(key)
-        meta = _build_nlp(solver, replace(S, jit=False), dt, make_solver=False)
+        meta = _build_nlp(solver, replace(S, jit=False), dt, make_solver=False, tight=tight)
         sol = None
         if path.exists():
             try:
@@ -288,9 +323,9 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
                 sol = None
         if sol is None:
             try:
-                sol = _build_nlp(solver, S, dt).solver
+                sol = _build_nlp(solver, S, dt, tight=tight).solver
             except Exception:  # the compiler failed: the SX virtual machine still works
-                sol = _build_nlp(solver, replace(S, jit=False), dt).solver
+                sol = _build_nlp(solver, replace(S, jit=False), dt, tight=tight).solver
             else:
                 try:
                     path.parent.mkdir(parents=True, exist_ok=True)
@@ -301,13 +336,20 @@ def build_nlp(solver: str, settings: MPCSettings, dt: float) -> _Nlp:
                     pass
         out = replace(meta, solver=sol)
     else:
-        out = _build_nlp(solver, S, dt)
+        out = _build_nlp(solver, S, dt, tight=tight)
     out.build_time_s = time.perf_counter() - t0
     _CACHE[key] = out
     return out
 
 
-def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool = True) -> _Nlp:
+def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool = True,
+               tight: bool = False) -> _Nlp:
+    """The NLP of the module docstring.  `tight` (distance model only) is the variant
+    the controller switches to inside the margin: the margin is a parameter per stage
+    and obstacle slot (the controller grows it from the current clearance), and each
+    slot's path rows are `_segment_rows` of the stage's segment p_k → p_{k+1}, which
+    keep the whole segment clear, not only its end point (with a margin close to
+    r_body the end-point rows would let a segment cut a corner)."""
     import casadi as ca
 
     S = settings
@@ -319,6 +361,11 @@ def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool 
     rects = ca.SX.sym("rects", 4, K)
     refs = ca.SX.sym("refs", 2, N)
     p_all = ca.vertcat(coef, ca.vec(rects), ca.vec(refs))
+    if tight and S.obstacle_model != "distance":
+        raise ValueError("the softened MPC variant needs obstacle_model='distance'")
+    if tight:
+        margins = ca.SX.sym("margins", K, N)  # column k: stage k's margin per slot
+        p_all = ca.vertcat(p_all, ca.vec(margins))
 
     def h(p, j):
         if S.obstacle_model == "distance":
@@ -341,8 +388,13 @@ def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool 
         # structure detection), then the path rows, functions of (z_k, v_k) only
         g.append(Zn - Zn_expr); eq += [True] * 4
         for j in range(K):
-            hj = h(Zn_expr[0:2], j)
-            g.append(hj + V[2]); eq.append(False)
+            if tight:
+                hj = _h_distance(Zn_expr[0:2], rects[:, j], margins[j, k])
+                for row in _segment_rows(Z[0:2], Zn_expr[0:2], rects[:, j], margins[j, k]):
+                    g.append(row + V[2]); eq.append(False)
+            else:
+                hj = h(Zn_expr[0:2], j)
+                g.append(hj + V[2]); eq.append(False)
             if S.w_clear > 0:  # comfort: prefer `clear_extra` more than the hard margin
                 J += S.w_clear * ca.fmax(S.clear_extra - hj, 0) ** 2
         J += S.w_du * ca.sumsqr(V[0:2]) + S.w_slack_l1 * V[2] + S.w_slack_l2 * V[2] ** 2
@@ -363,7 +415,7 @@ def _build_nlp(solver: str, settings: MPCSettings, dt: float, make_solver: bool 
             sol = ca.nlpsol(f"mpc_{solver}", plugin, nlp, opts)
     eqa = np.array(eq)
     return _Nlp(sol, n, len(eqa), np.zeros(len(eqa)), np.where(eqa, 0.0, np.inf), eqa,
-                np.array(idx_z), np.array(idx_v), 0.0, solver)
+                np.array(idx_z), np.array(idx_v), 0.0, solver, tight)
 
 
 # ---------------------------------------------------------------- helpers
@@ -407,32 +459,46 @@ class MPCController:
         self.settings = settings or MPCSettings()
         self._stats: dict = {}
         self._nlp: _Nlp | None = None
+        self._tight: _Nlp | None = None  # the softened variant (None: softening off)
+        self._cur: _Nlp | None = None  # the NLP of the current step
         self._dt = math.nan
         self.solve_times: list[float] = []
 
     def prepare(self, dt: float) -> _Nlp:
         """Build (or fetch) the NLP; call before the planning clock starts."""
         if self._nlp is None or self._dt != dt:
-            self._nlp = build_nlp(self.solver_name, self.settings, dt)
+            S = self.settings
+            self._nlp = build_nlp(self.solver_name, S, dt)
+            soft = S.soften and S.obstacle_model == "distance"
+            self._tight = build_nlp(self.solver_name, S, dt, tight=True) if soft else None
             self._dt = dt
         return self._nlp
+
+    @property
+    def build_time_s(self) -> float:
+        """One-off build/load time of the NLPs (both variants)."""
+        return sum(n.build_time_s for n in (self._nlp, self._tight) if n is not None)
 
     # -------------------------------------------------------- reset
     def reset(self, scenario: Scenario, warm_start: Any = None) -> None:
         S = self.settings
         nlp = self.prepare(scenario.dt)
         self.sc = scenario
-        self._stats = {"solver": self.solver_name, "build_time_s": nlp.build_time_s}
+        self._stats = {"solver": self.solver_name, "build_time_s": self.build_time_s}
         self.solve_times: list[float] = []
         self.iters: list[int] = []
         self.n_fail = self.n_fallback = self.n_inexact = self.n_unsafe = self.n_replans = self.n_rescued = 0
+        self.n_softened = self.n_escapes = 0
         self._last_status = ""
         self.fail_reasons: dict[str, int] = {}
         self.warm = _warm_arrays(warm_start)
         self.s_hist: list[float] = []
         # the guidance route narrows its clearance down to 1.02·r_body; a goal
         # closer than that to a wall (valid instances allow it) needs the bare-disc route
-        self._set_route(guidance_route(scenario, S.route_clearance) or reference_route(scenario))
+        # with both tried, a start or goal closer than 1.02·r_body to a wall is joined to a
+        # route with clearance through an anchor point next to it before the bare-disc route
+        self._set_route(guidance_route(scenario, S.route_clearance) or anchored_route(scenario, S.route_clearance)
+                        or reference_route(scenario))
         self.last_replan = -10**9
         self.last_cold = 0
         self._cold = False
@@ -464,6 +530,11 @@ class MPCController:
         self.cum = arc_lengths(self.route)
         self.s = 0.0
         self.s_hist = []  # progress is measured along the current route
+        rects = self.sc.obstacles
+        # does the route come closer than the margin to any rectangle (then the softened NLP
+        # is used near it: _margins)
+        self.route_tight = bool(len(rects)) and bool(
+            (segment_rect_distance(self.route[:-1], self.route[1:], rects).min(axis=0) < self.settings.margin).any())
 
     def _replan(self, x: np.ndarray, t: int) -> None:
         """Re-route from the robot (drift pushed it off the route): the same
@@ -523,6 +594,58 @@ class MPCController:
             out[i] = self.rect_all[j] if j >= 0 else (x[0] + _FAR + 10.0 * i, x[1] + _FAR, 1.0, 1.0)
         return out
 
+    def _margins(self, d_now: np.ndarray) -> np.ndarray | None:
+        """(N, K) stage margins of the softened NLP, or None where the NLP above applies:
+        no slot's rectangle comes closer than `margin` to the route ahead, and the robot
+        is nowhere more than soft_trigger inside the margin.  A slot's margin is the
+        smallest of `margin`, the route window's clearance to it less route_gap, and the
+        robot's clearance grown by soft_growth per stage (stage 0's segment starts at the
+        robot, so its margin cannot exceed the clearance it has); never below r_body +
+        soft_floor (or the robot's clearance, if smaller)."""
+        S, sc = self.settings, self.sc
+        K, N = S.n_obstacles, S.horizon
+        slots = np.asarray(self.slots)
+        real = slots >= 0
+        d = np.full(K, np.inf)
+        d[real] = d_now[slots[real]]
+        rho = np.full(K, np.inf)
+        if self.route_tight and real.any():
+            lo, hi = self.s - 0.5, self.s + S.ref_spacing * N + 0.5
+            inner = self.cum[(self.cum > lo) & (self.cum < hi)]
+            pts = point_at(self.route, np.concatenate([[lo], inner, [hi]]), self.cum)
+            rho[real] = segment_rect_distance(pts[:-1], pts[1:], sc.obstacles[slots[real]]).min(axis=0)
+        if not ((rho < S.margin).any() or (d < S.margin - S.soft_trigger).any()):
+            return None
+        grow = d[:, None] - 2e-4 + S.soft_growth * np.arange(N)[None, :]
+        m = np.minimum(np.minimum(S.margin, rho - S.route_gap)[:, None], grow)
+        floor = np.minimum(sc.body_radius + S.soft_floor, d - 1e-5)[:, None]
+        return np.maximum(m, floor).T
+
+    def _escape(self, x: np.ndarray, refs: np.ndarray) -> np.ndarray | None:
+        """The last resort when no plan is usable: among the pursuit control towards the
+        first reference (drift compensated), its rotations and scalings, full authority
+        in 16 directions and braking, the one nearest the pursuit control whose next
+        segment keeps the body radius exactly and stays in the workspace (None if none)."""
+        sc = self.sc
+        um = sc.u_max
+        f = drift_np(x, sc.coef)
+        want = np.clip((refs[0] - x) / sc.dt - f, -um, um)
+        a = np.radians(np.concatenate([[0.0], np.repeat(np.arange(15.0, 181.0, 15.0), 2) * np.tile([1, -1], 12)]))
+        c, s_ = np.cos(a), np.sin(a)
+        rot = np.stack([c * want[0] - s_ * want[1], s_ * want[0] + c * want[1]], axis=1)
+        b = np.radians(np.arange(0.0, 360.0, 22.5))
+        full = um * math.sqrt(2.0) * np.stack([np.cos(b), np.sin(b)], axis=1)
+        cand = np.clip(np.vstack([rot, 0.5 * want, 0.25 * want, full, -f[None]]), -um, um)
+        xn = x + sc.dt * (cand + f)
+        ok = in_bounds(xn, sc.bounds)
+        if len(sc.obstacles) and ok.any():
+            ok[ok] = segments_clear_of_rects(np.repeat(x[None], int(ok.sum()), 0), xn[ok], sc.obstacles,
+                                             sc.body_radius + 1e-6)
+        if not ok.any():
+            return None
+        i = np.flatnonzero(ok)
+        return cand[i[int(np.argmin(np.linalg.norm(cand[i] - want, axis=1)))]]
+
     def _guess_from(self, z0: np.ndarray, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
         nlp, sc, S = self._nlp, self.sc, self.settings
         Zs = np.column_stack([xs, np.vstack([z0[2:], us])])
@@ -577,8 +700,8 @@ class MPCController:
         """('ok' | 'inexact' | failure reason, primal, result)."""
         import casadi as ca
 
-        nlp = self._nlp
-        if self.solver_name == "fatrop":  # fatrop ignores multiplier warm starts
+        nlp = self._cur or self._nlp
+        if self.solver_name == "fatrop" or len(self.lam_g) != nlp.n_g:  # fatrop ignores multiplier warm starts
             lam_x, lam_g = nlp.dm_const[2], nlp.dm_const[3]
         else:
             lam_x, lam_g = ca.DM(self.lam_x), ca.DM(self.lam_g)
@@ -645,6 +768,11 @@ class MPCController:
         clear = float(d_now.min(initial=np.inf))
         rects = self._select_obstacles(x, refs)
         p = np.concatenate([sc.coef, rects.ravel(), refs.ravel()])
+        margins = self._margins(d_now) if self._tight is not None and len(sc.obstacles) else None
+        self._cur = self._nlp if margins is None else self._tight
+        if margins is not None:  # inside the margin: the softened NLP (same variables)
+            p = np.concatenate([p, margins.ravel()])
+            self.n_softened += 1
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         lbx[nlp.idx_z[0]] = ubx[nlp.idx_z[0]] = z0
         if t == 0:  # no control applied yet: the first one is free within the box
@@ -669,11 +797,20 @@ class MPCController:
             self.fails += 1
             self.fail_reasons[status] = self.fail_reasons.get(status, 0) + 1
             self.plan_age += 1
-            if self.plan_u is None or self.plan_age >= len(self.plan_u) or self.fails > S.max_fallback:
+            if self.fails > S.max_fallback:
                 raise InfeasibleStep(f"MPC solve failed {self.fails}x in a row at step {t} ({status})")
-            u = self.plan_u[self.plan_age]
-            if S.safety_check and not self._segment_safe(x, u, clear):
-                raise InfeasibleStep(f"MPC solve failed at step {t} ({status}) and the shifted plan collides")
+            why = ""
+            if self.plan_u is None or self.plan_age >= len(self.plan_u):
+                why = f"MPC solve failed {self.fails}x in a row at step {t} ({status})"
+            else:
+                u = self.plan_u[self.plan_age]
+                if S.safety_check and not self._segment_safe(x, u, clear):
+                    why = f"MPC solve failed at step {t} ({status}) and the shifted plan collides"
+            if why:  # no usable plan: the exactly safe control nearest the pursuit one, or give up
+                u = self._escape(x, refs) if S.escape else None
+                if u is None:
+                    raise InfeasibleStep(why + (" and no control keeps the disc clear" if S.escape else ""))
+                self.n_escapes += 1
             self.n_fallback += 1
             self.lam_g[:] = 0.0
             self.lam_x[:] = 0.0
@@ -703,6 +840,8 @@ class MPCController:
             "n_replans": self.n_replans,
             "n_rescued": self.n_rescued,
             "n_reseeds": self.n_reseeds,
+            "n_softened": self.n_softened,
+            "n_escapes": self.n_escapes,
             "fail_reasons": dict(self.fail_reasons),
             "solve_times_ms": [round(float(v), 4) for v in ts],
         })
@@ -722,8 +861,9 @@ class MPCPlanner:
         self.controller = MPCController(solver, self.settings)
 
     def prepare(self, dt: float = 0.075) -> float:
-        """Build the NLP now (outside any planning clock); returns its build time (s)."""
-        return self.controller.prepare(dt).build_time_s
+        """Build the NLPs now (outside any planning clock); returns their build time (s)."""
+        self.controller.prepare(dt)
+        return self.controller.build_time_s
 
     def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: Any = None) -> Rollout:
         """Closed-loop MPC rollout; never raises for a solver failure (status says)."""
