@@ -63,9 +63,9 @@ import numpy as np
 
 from .. import dynamics
 from ..dynamics import drift_casadi, drift_np, step_casadi, step_np
-from ..geometry import in_bounds, inflate, min_signed_distance, segment_rect_distance, segments_clear_of_rects, signed_distance
-from ..routing import (Route, anchored_route, arc_lengths, guidance_route, point_at, project_window, reference_route,
-                       shortest_path)
+from ..geometry import in_bounds, inflate, min_signed_distance, segments_clear_of_rects, signed_distance
+from ..routing import (Route, arc_lengths, guidance_route, point_at, project_window, reference_route,
+                       resample, shortest_path)
 from ..scenario import Scenario
 from .base import InfeasibleStep, LoopSettings, Rollout, run_closed_loop
 
@@ -115,7 +115,7 @@ class MPCSettings:
     # the current clearance by soft_growth per stage, never below r_body + soft_floor, with
     # rows that keep whole segments clear); elsewhere the NLP above, unchanged
     soften: bool = True
-    soft_floor: float = 3.0e-4
+    soft_floor: float = 2.0e-3
     soft_growth: float = 0.03
     soft_trigger: float = 0.01
     route_gap: float = 2.0e-3  # the softened margin stays this far inside the route's clearance
@@ -495,10 +495,7 @@ class MPCController:
         self.s_hist: list[float] = []
         # the guidance route narrows its clearance down to 1.02·r_body; a goal
         # closer than that to a wall (valid instances allow it) needs the bare-disc route
-        # with both tried, a start or goal closer than 1.02·r_body to a wall is joined to a
-        # route with clearance through an anchor point next to it before the bare-disc route
-        self._set_route(guidance_route(scenario, S.route_clearance) or anchored_route(scenario, S.route_clearance)
-                        or reference_route(scenario))
+        self._set_route(guidance_route(scenario, S.route_clearance) or reference_route(scenario))
         self.last_replan = -10**9
         self.last_cold = 0
         self._cold = False
@@ -530,11 +527,30 @@ class MPCController:
         self.cum = arc_lengths(self.route)
         self.s = 0.0
         self.s_hist = []  # progress is measured along the current route
-        rects = self.sc.obstacles
-        # does the route come closer than the margin to any rectangle (then the softened NLP
-        # is used near it: _margins)
-        self.route_tight = bool(len(rects)) and bool(
-            (segment_rect_distance(self.route[:-1], self.route[1:], rects).min(axis=0) < self.settings.margin).any())
+        # does the route pass a gap narrower than twice the margin (then the softened NLP is
+        # used there: _margins)?  Its last 0.9·goal_tol need not be followed: any point there
+        # is within the goal tolerance already
+        self.route_need = max(float(self.cum[-1]) - 0.9 * self.sc.goal_tol, 0.0)
+        self.route_tight = False
+        if len(self.sc.obstacles) >= 2 and self.route_need > 0:
+            self.route_tight = bool(len(self._gaps(0.0, self.route_need, self.sc.obstacles)[0]))
+
+    def _route_piece(self, lo: float, hi: float) -> np.ndarray:
+        """The route between arc lengths lo < hi as a polyline."""
+        inner = self.cum[(self.cum > lo) & (self.cum < hi)]
+        return point_at(self.route, np.concatenate([[lo], inner, [hi]]), self.cum)
+
+    def _gaps(self, lo: float, hi: float, rects: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the route between arc lengths lo and hi (sampled every 5 cm) runs between two
+        of `rects` closer together than twice the margin: the indices of the two nearest
+        rectangles at each such sample and the route's distances to them, (G, 2) each
+        (and the samples' distances to every rectangle)."""
+        pts = resample(self._route_piece(lo, hi), 0.05)
+        d = signed_distance(pts, rects)
+        two = np.argsort(d, axis=1, kind="stable")[:, :2]
+        dd = np.take_along_axis(d, two, axis=1)
+        narrow = dd.sum(axis=1) < 2 * self.settings.margin
+        return two[narrow], dd[narrow], d
 
     def _replan(self, x: np.ndarray, t: int) -> None:
         """Re-route from the robot (drift pushed it off the route): the same
@@ -596,9 +612,9 @@ class MPCController:
 
     def _margins(self, d_now: np.ndarray) -> np.ndarray | None:
         """(N, K) stage margins of the softened NLP, or None where the NLP above applies:
-        no slot's rectangle comes closer than `margin` to the route ahead, and the robot
-        is nowhere more than soft_trigger inside the margin.  A slot's margin is the
-        smallest of `margin`, the route window's clearance to it less route_gap, and the
+        the route ahead passes no gap narrower than 2·margin, and the robot is nowhere
+        more than soft_trigger inside the margin.  A slot's margin is the smallest of
+        `margin`, the route's distance to it in such a gap less route_gap, and the
         robot's clearance grown by soft_growth per stage (stage 0's segment starts at the
         robot, so its margin cannot exceed the clearance it has); never below r_body +
         soft_floor (or the robot's clearance, if smaller)."""
@@ -609,11 +625,13 @@ class MPCController:
         d = np.full(K, np.inf)
         d[real] = d_now[slots[real]]
         rho = np.full(K, np.inf)
-        if self.route_tight and real.any():
-            lo, hi = self.s - 0.5, self.s + S.ref_spacing * N + 0.5
-            inner = self.cum[(self.cum > lo) & (self.cum < hi)]
-            pts = point_at(self.route, np.concatenate([[lo], inner, [hi]]), self.cum)
-            rho[real] = segment_rect_distance(pts[:-1], pts[1:], sc.obstacles[slots[real]]).min(axis=0)
+        lo, hi = max(self.s - 0.5, 0.0), min(self.s + S.ref_spacing * N + 0.5, self.route_need)
+        if self.route_tight and real.sum() >= 2 and lo < hi:
+            # in a gap narrower than 2·margin, each side's margin bends to the route's distance
+            idx, dist, _ = self._gaps(lo, hi, sc.obstacles[slots[real]])
+            r_real = np.full(int(real.sum()), np.inf)
+            np.minimum.at(r_real, idx.ravel(), dist.ravel())
+            rho[real] = r_real
         if not ((rho < S.margin).any() or (d < S.margin - S.soft_trigger).any()):
             return None
         grow = d[:, None] - 2e-4 + S.soft_growth * np.arange(N)[None, :]
@@ -728,15 +746,23 @@ class MPCController:
         return str(st.get("return_status", "unknown")), None, None
 
     def _segment_safe(self, x: np.ndarray, u: np.ndarray, clear: float) -> bool:
-        """Guard: the next segment under the true model keeps the body radius at 5
-        sample points (the closed loop then checks it exactly).  `clear` is the
-        robot's distance to the nearest rectangle: far away, no step can reach one."""
+        """Guard: the next segment under the true model stays in the workspace and keeps
+        the body radius at 5 sample points (the closed loop then checks it exactly).
+        `clear` is the robot's distance to the nearest rectangle: far away, no step can
+        reach one."""
         sc = self.sc
         xn = step_np(x, u, sc.coef, sc.dt, sc.u_max)
+        if not in_bounds(xn, sc.bounds)[0]:
+            return False
         if clear - float(np.hypot(*(xn - x))) >= sc.body_radius:
             return True
         pts = x + _SAMPLES[:, None] * (xn - x)
-        return float(signed_distance(pts, sc.obstacles).min()) >= sc.body_radius
+        if float(signed_distance(pts, sc.obstacles).min()) < sc.body_radius:
+            return False
+        # the samples can miss a corner by a little: that matters where the softened margins
+        # let the plan pass close to one, so the segment is checked exactly there
+        return self._cur is not self._tight or bool(
+            segments_clear_of_rects(x[None], xn[None], sc.obstacles, sc.body_radius)[0])
 
     def _accept(self, x: np.ndarray, clear: float, status: str, w: np.ndarray | None, res: Any) -> np.ndarray | None:
         """The first control of a solved plan, or None (the failure is recorded)."""
@@ -809,7 +835,7 @@ class MPCController:
             if why:  # no usable plan: the exactly safe control nearest the pursuit one, or give up
                 u = self._escape(x, refs) if S.escape else None
                 if u is None:
-                    raise InfeasibleStep(why + (" and no control keeps the disc clear" if S.escape else ""))
+                    raise InfeasibleStep(why)
                 self.n_escapes += 1
             self.n_fallback += 1
             self.lam_g[:] = 0.0
