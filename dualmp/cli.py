@@ -26,6 +26,10 @@ def cmd_instances(a: argparse.Namespace) -> None:
     from .families import generate_split
     from .scenario import write_instances
 
+    if a.from_files:
+        return instances_from_files(a)
+    if not (a.family and a.split and a.config):
+        raise CLIError("instances needs --family, --split and --config (or --from FILE ... for your own scenarios)")
     cfg = cfgmod.load(a.config)
     if a.family not in cfg["family_params"]:
         raise CLIError(f"family {a.family!r} has no entry under family_params")
@@ -39,12 +43,36 @@ def cmd_instances(a: argparse.Namespace) -> None:
          f"{time.perf_counter() - t0:.1f} s -> {a.out}")
 
 
+def instances_from_files(a: argparse.Namespace) -> None:
+    """Hand-written scenario files -> one instance set, reference length and difficulty
+    filled in; a scenario without a path for the disc fails the whole call (nothing written)."""
+    from .routing import path_problem
+    from .scenario import write_instances
+    from .userscenario import load_scenario_file
+
+    robot = cfgmod.load(a.config).get("robot") if a.config else None
+    family, split = a.family or "custom", a.split or "eval"
+    scenarios = []
+    for path in a.from_files:
+        scenarios += load_scenario_file(path, robot, family, split, start_index=len(scenarios))
+    ids = [s.instance_id for s in scenarios]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise CLIError(f"scenario names must be unique: {', '.join(dup[:5])} occur more than once")
+    bad = [(s.instance_id, why) for s in scenarios if (why := path_problem(s))]
+    if bad:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise CLIError(f"scenario {bad[0][0]} is unsolvable: {bad[0][1]}{more}; nothing written")
+    write_instances(scenarios, a.out)
+    _log(f"{len(scenarios)} scenarios from {len(a.from_files)} file(s) -> {a.out}")
+
+
 # ---------------------------------------------------------------- show
 def cmd_show(a: argparse.Namespace) -> None:
     from .reports.figures import save_scenario_figure
-    from .scenario import read_instances
+    from .userscenario import load_instances
 
-    scenarios = read_instances(a.instances)
+    scenarios = load_instances(a.instances)
     if not 0 <= a.index < len(scenarios):
         raise CLIError(f"index {a.index} out of range: {a.instances} holds {len(scenarios)} instances")
     save_scenario_figure(scenarios[a.index], a.out)
@@ -52,11 +80,11 @@ def cmd_show(a: argparse.Namespace) -> None:
 
 
 # ---------------------------------------------------------------- solve
-def _load_scenarios(path: str, index: int | None, shard_spec: str | None):
-    from .scenario import read_instances
+def _load_scenarios(path: str, index: int | None, shard_spec: str | None, robot: dict | None = None):
     from .solve import shard
+    from .userscenario import load_instances
 
-    scenarios = read_instances(path)
+    scenarios = load_instances(path, robot)  # a Parquet instance set, or a YAML/JSON scenario file
     if index is not None:
         if not 0 <= index < len(scenarios):
             raise CLIError(f"index {index} out of range: {path} holds {len(scenarios)} instances")
@@ -85,7 +113,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
     single_thread()
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
-    scenarios = _load_scenarios(a.instances, a.index, a.shard)
+    scenarios = _load_scenarios(a.instances, a.index, a.shard, cfg.get("robot"))
     # --model is the S1 checkpoint of this configuration (NN, or a DMP arm's own teacher)
     models = {"cbf": a.model, "mpc": a.model} if a.model else {}
     try:
@@ -302,6 +330,12 @@ def cmd_bench(a: argparse.Namespace) -> None:
         from .bench import run_s1
 
         run_s1(a, cfg, log=_log)
+    elif a.what == "robust":
+        from .bench_robust import run_robust
+
+        if a.model and not Path(a.model).exists():
+            raise CLIError(f"S1 checkpoint {a.model} does not exist")
+        run_robust(a, cfg, log=_log)
     elif a.what == "handover":
         from .bench import run_handover
 
@@ -318,10 +352,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dualmp", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("instances", help="generate one (family, split) instance set as Parquet")
-    s.add_argument("--family", required=True)
-    s.add_argument("--split", required=True)
-    s.add_argument("--config", nargs="+", required=True, help="config file(s), later ones overlay earlier")
+    s = sub.add_parser("instances", help="generate one (family, split) instance set as Parquet, or convert your own scenario files")
+    s.add_argument("--family", help="required unless --from (then the family column, default 'custom')")
+    s.add_argument("--split", help="required unless --from (then the split column, default 'eval')")
+    s.add_argument("--config", nargs="+", help="config file(s), later ones overlay earlier (with --from: the robot defaults)")
+    s.add_argument("--from", dest="from_files", nargs="+", metavar="FILE",
+                   help="hand-written scenario files (YAML/JSON, README 'Your own scenarios') to convert")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_instances)
 
@@ -332,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_show)
 
     s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
-    s.add_argument("--instances", required=True)
+    s.add_argument("--instances", required=True, help="a Parquet instance set or a YAML/JSON scenario file")
     s.add_argument("--planner", required=True, choices=PLANNER_CHOICES,
                    help="a Table-1 configuration (a -Gate suffix runs a DMP arm as the plain S1-then-S2 gate)")
     s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
@@ -408,11 +444,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover"])
+    s.add_argument("what", choices=["s2", "s1", "handover", "robust"])
     s.add_argument("--config", nargs="+", default=["config/config.yaml"])
     s.add_argument("--instances-dir", default="data/instances")
     s.add_argument("--families", nargs="+")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
+    s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.tight.robust_set)")
+    s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
     s.add_argument("--split", help="s1: the split (default eval); handover: the split to tune on (default probe)")

@@ -283,6 +283,55 @@ def anchored_route(scenario, clearance: float = 0.45) -> Route | None:
     return scenario.cached(f"anchored_route_{clearance:.4f}", make)
 
 
+def goal_region_route(scenario) -> Route | None:
+    """The reference route or, when the goal point itself is closer than r_body to a
+    rectangle (a hand-written scenario may put it there), the shortest route to a
+    point of the goal region (within goal_tol) that the disc can stand on: success
+    only asks for the goal region.  None when the disc has no way into it."""
+
+    def make() -> Route | None:
+        route = reference_route(scenario)
+        r, rects = scenario.body_radius, scenario.obstacles
+        if route is not None or not len(rects) or min_signed_distance(scenario.goal[None], rects)[0] >= r:
+            return route
+        if min_signed_distance(scenario.start[None], rects)[0] < r or not in_bounds(scenario.start, scenario.bounds)[0]:
+            return None
+        # candidates on rings around the goal, nearest first; one per direction is tried
+        rho = scenario.goal_tol * np.array([0.25, 0.5, 0.75, 0.95])
+        ang = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+        cand = scenario.goal + (rho[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)[None])
+        ok = in_bounds(cand.reshape(-1, 2), scenario.bounds).reshape(cand.shape[:2])
+        ok &= (min_signed_distance(cand.reshape(-1, 2), rects) >= r * (1 + 1e-6)).reshape(cand.shape[:2])
+        best = None
+        for k in range(len(ang)):
+            hit = np.flatnonzero(ok[:, k])
+            if len(hit):
+                rt = shortest_path(scenario.start, cand[hit[0], k], rects, scenario.bounds, r)
+                if rt is not None and (best is None or rt.length < best.length):
+                    best = rt
+        return best
+
+    return scenario.cached("goal_region_route", make)
+
+
+def path_problem(scenario) -> str:
+    """Why the disc has no collision-free path from the start into the goal region
+    ('' when it has one): a start outside the workspace or within r_body of a
+    rectangle, a goal outside the workspace, or no path (`goal_region_route`)."""
+    r, rects = scenario.body_radius, scenario.obstacles
+    for name, p in (("start", scenario.start), ("goal", scenario.goal)):
+        if not in_bounds(p, scenario.bounds)[0]:
+            return f"the {name} ({p[0]:g}, {p[1]:g}) lies outside the workspace {tuple(scenario.bounds)}"
+    if len(rects):
+        d = signed_distance(scenario.start[None], rects)[0]
+        if d.min() < r:
+            return (f"the start is {max(float(d.min()), 0.0):.3g} m from rectangle {int(np.argmin(d))}, "
+                    f"closer than the body radius {r:g}")
+    if goal_region_route(scenario) is None:
+        return f"no collision-free path for the disc (radius {r:g}) from the start into the goal region"
+    return ""
+
+
 # ---------------------------------------------------------------- polyline helpers
 def arc_lengths(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length (K,) along a polyline, starting at 0."""

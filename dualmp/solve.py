@@ -104,9 +104,16 @@ def _failure_rollout(sc: Scenario, planner: str, status: str, error: str, wall: 
 
 
 def solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
-    """Plan one instance; every failure becomes a Rollout with status and reason."""
+    """Plan one instance; every failure becomes a Rollout with status and reason (one
+    without a collision-free path for the disc at once, `routing.path_problem`)."""
     t0 = time.perf_counter()
     name = getattr(planner, "name", type(planner).__name__)
+    if not math.isfinite(sc.ref_length):  # no reference length recorded: is there a path at all?
+        from .routing import path_problem
+
+        why = path_problem(sc)
+        if why:  # not worth the budget: the instance fails at once, with the reason
+            return _failure_rollout(sc, name, "infeasible", f"unsolvable: {why}", time.perf_counter() - t0)
     try:
         with hard_timeout(budget_s + HARD_GRACE_S):
             ro = planner.plan(sc, budget_s=budget_s)

@@ -11,7 +11,7 @@ the disc, goals on the workspace edge, and every drift regime (or none).
 hypothesis-drawn seeds and knobs, and `robust_set` is the benchmark's fixed
 set (`dualmp bench robust`).  A draw is a valid query (start and goal in the
 workspace and more than r_body from every rectangle) but need not have a path:
-`path_problem` says why not, from the exact reference route (`routing.py`).
+its ref_length is then NaN, and `routing.path_problem` says why.
 """
 from __future__ import annotations
 
@@ -21,10 +21,9 @@ import math
 import numpy as np
 
 from .dynamics import Drift, drift_np
-from .geometry import in_bounds, min_signed_distance, signed_distance
-from .metrics import difficulty
-from .routing import reference_route
+from .geometry import in_bounds, min_signed_distance
 from .scenario import Scenario
+from .userscenario import fill_reference
 
 KINDS = ("boxes", "gap", "zigzag", "corridor")
 REGIMES = ("none", "sink", "rotate_cw", "rotate_ccw", "weak_shear")
@@ -227,30 +226,6 @@ def tight_scenario(rng: np.random.Generator, spec: TightSpec | None = None, kind
         fill_reference(sc)
         return sc
     raise RuntimeError("no valid tight scenario in 200 draws")  # not reached for the default spec
-
-
-def fill_reference(sc: Scenario) -> Scenario:
-    """Set ref_length (NaN without a path) and difficulty, as the families do."""
-    route = reference_route(sc)
-    sc.ref_length = route.length if route is not None else math.nan
-    sc.difficulty = difficulty(sc)
-    return sc
-
-
-def path_problem(sc: Scenario) -> str:
-    """Why the disc has no collision-free path from start to goal ('' when it has one)."""
-    r = sc.body_radius
-    for name, p in (("start", sc.start), ("goal", sc.goal)):
-        if not in_bounds(p, sc.bounds)[0]:
-            return f"the {name} {tuple(float(v) for v in p)} lies outside the workspace {sc.bounds}"
-        if len(sc.obstacles):
-            d = float(min_signed_distance(p[None], sc.obstacles)[0])
-            if d < r:
-                j = int(np.argmin(signed_distance(p[None], sc.obstacles)[0]))
-                return (f"the {name} is {max(d, 0.0):.3g} m from rectangle {j}, closer than the body radius {r:g}")
-    if reference_route(sc) is None:
-        return f"no collision-free path for the disc (radius {r:g}) from the start to the goal"
-    return ""
 
 
 def robust_set(n: int, seed: int = 15, spec: TightSpec | None = None) -> list[Scenario]:
