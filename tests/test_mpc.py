@@ -215,3 +215,73 @@ def test_jit_files_stay_out_of_the_working_directory(tmp_path):
                 assert list(d.iterdir()) == [], (run, d.name)
         left = sorted(p.suffix for p in (cache / "jit").glob("*"))
         assert left == ([] if run == "build" else [".so"]), (run, left)
+
+
+# ---------------------------------------------------------------- inside the margin (issue 15)
+@pytest.fixture(scope="module")
+def segment_rows():
+    import casadi as ca
+
+    a, b, rect, m = ca.SX.sym("a", 2), ca.SX.sym("b", 2), ca.SX.sym("r", 4), ca.SX.sym("m")
+    return ca.Function("rows", [a, b, rect, m], list(mpcmod._segment_rows(a, b, rect, m)))
+
+
+def test_segment_rows_keep_the_whole_segment_clear(segment_rows):
+    """Both rows >= 0 imply the exact segment-rectangle distance >= margin (the tangent
+    plane of the convex distance at the midpoint); around a corner they are tight."""
+    from dualmp.geometry import segment_rect_distance
+
+    rng = np.random.default_rng(3)
+    rect = np.array([0.0, 0.0, 1.0, 0.5])  # cx, cy, half-width, half-height: the box [-1, 1] x [-0.5, 0.5]
+    box = np.array([[-1.0, -0.5, 1.0, 0.5]])
+    held = 0
+    for _ in range(3000):
+        a = rng.uniform(-2.5, 2.5, 2)
+        b = a + rng.uniform(-0.4, 0.4, 2)
+        m = rng.uniform(0.0, 0.5)
+        r1, r2 = (float(v) for v in segment_rows(a, b, rect, m))
+        if min(r1, r2) >= 0:
+            held += 1
+            assert segment_rect_distance(a, b, box)[0, 0] >= m - 1e-9
+    assert held > 500
+    # a chord around the corner (1, 0.5) at radius 0.3 dips to 0.3·cos(θ/2): exactly what the rows say
+    th = np.radians([10.0, 50.0])
+    a, b = (np.array([1.0, 0.5]) + 0.3 * np.array([np.cos(t), np.sin(t)]) for t in th)
+    r = min(float(v) for v in segment_rows(a, b, rect, 0.0))
+    assert r == pytest.approx(0.3 * np.cos(np.radians(20.0)), abs=1e-6)
+
+
+def test_the_softened_nlp_stays_out_of_ordinary_scenarios(planner):
+    ro = planner.plan(scenario(BOX))
+    assert ro.status == "reached" and ro.stats["n_softened"] == 0 and ro.stats["n_escapes"] == 0
+
+
+def test_margins_bend_in_a_corridor_and_grow_from_a_tight_start():
+    """Start 0.05 m (disc edge) below a corridor 2·r_body + 2 cm wide: the margins of
+    the corridor walls bend below the full margin, never below r_body + soft_floor,
+    stage 0's never above the clearance the robot has, growing by soft_growth per stage."""
+    from dualmp.geometry import signed_distance
+
+    walls = np.array([[1.0, 3.0, 2.5, 8.0], [3.02, 3.0, 4.5, 8.0]])
+    sc = Scenario(bounds=(0, 6, 0, 10), start=(2.0, 2.7), goal=(2.76, 9.3), obstacles=walls,
+                  drift=Drift("sink", a=0.0, b=0.0, shear=0.0))
+    ctl = MPCPlanner("fatrop", jit=False).controller
+    ctl.reset(sc)
+    S = ctl.settings
+    x = sc.start
+    refs = ctl._references(x, 0)
+    ctl._select_obstacles(x, refs)
+    d = signed_distance(x[None], walls)[0]
+    m = ctl._margins(d)
+    assert ctl.route_tight and m.shape == (S.horizon, S.n_obstacles)
+    real = [ctl.slots.index(j) for j in (0, 1)]
+    mw = m[:, real]
+    assert (mw >= sc.body_radius + S.soft_floor - 1e-12).all() and (mw < S.margin).any()
+    assert (mw[0] <= d).all()  # the first segment starts where the robot is
+    assert (np.diff(mw, axis=0) <= S.soft_growth + 1e-12).all()
+    assert (np.delete(m, real, axis=1) == S.margin).all()  # the dummy slots keep the full margin
+    # an ordinary scenario (no gap narrower than 2·margin, the start far from the box): the NLP above
+    box = scenario(BOX)
+    ctl.reset(box)
+    ctl._select_obstacles(box.start, ctl._references(box.start, 0))
+    assert not ctl.route_tight and ctl._margins(signed_distance(box.start[None], BOX)[0]) is None

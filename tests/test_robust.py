@@ -19,11 +19,11 @@ from dualmp.geometry import in_bounds, min_signed_distance
 from dualmp.metrics import verify
 from dualmp.planners.base import STATUSES, Rollout
 from dualmp.planners.cbf import CBFPlanner
-from dualmp.planners.dual import make_configuration
+from dualmp.planners.dual import dual_result_row, make_configuration
 from dualmp.planners.mpc import MPCPlanner
 from dualmp.routing import path_problem
 from dualmp.scenario import Scenario
-from dualmp.solve import result_row, solve_one
+from dualmp.solve import solve_one
 from dualmp.tight import KINDS, MIN_CLEAR, TightSpec, robust_set, tight_scenario
 
 FUZZ_EXAMPLES = int(os.environ.get("DUALMP_FUZZ_EXAMPLES", "4"))
@@ -99,8 +99,9 @@ def _check(sc: Scenario, name: str, ro: Rollout) -> None:
     v = verify(sc, ro.states)
     if ro.status == "reached":  # the planner's own word must survive the strict check
         assert v.success, (name, v)
-    row = result_row(sc, ro, name)
-    assert row["status"] and (row["success"] or row["error"]), (name, row)
+    row = dual_result_row(sc, ro, None, name)  # the batch layer's row (S1/S2 split for the DMP arms)
+    assert row["status"] == ro.status and row["success"] == v.success, (name, row)
+    assert row["success"] or row["error"], (name, row)
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=True,
@@ -113,9 +114,7 @@ def test_fuzz_every_planner_solves_or_says_why(planners, seed, kind, width, rect
                      horizon=horizon, goal_tol=goal_tol)
     sc = tight_scenario(np.random.default_rng(seed), spec, kind)
     for name, planner in planners.items():
-        ro = planner.plan(sc, budget_s=10.0)  # the planner itself: no exception
-        _check(sc, name, ro)
-        _check(sc, name, solve_one(planner, sc, 10.0))  # and through the batch layer
+        _check(sc, name, planner.plan(sc, budget_s=10.0))  # the planner itself: no exception
 
 
 def test_a_scenario_without_a_path_fails_at_once_with_the_reason(planners):

@@ -43,6 +43,15 @@ without the rate bound (a bound of the MPC, not of the robot), then falls back
 to the shifted previous plan, and gives up (status "infeasible") after
 `max_fallback` failures in a row or when no safe control is left.  A cheap
 sampled check rejects a first control whose next segment would hit a rectangle.
+
+Inside the margin (ours, issue 15): where the route ahead runs through a gap
+narrower than 2·margin, or the robot is more than `soft_trigger` inside the
+margin (a tight start), the step is solved with the softened variant of the
+NLP (`_build_nlp(tight=True)`: margins per stage and slot, bent to the gap or
+grown from the robot's clearance, never below r_body + `soft_floor`, and rows
+that keep each whole segment clear); elsewhere the NLP above, unchanged.  A
+step with no usable plan takes the exactly safe `_escape` control instead of
+giving up at once.  The strict check (r_body) is untouched.
 See docs/mpc.md for the measured numbers.
 """
 from __future__ import annotations
@@ -540,17 +549,16 @@ class MPCController:
         inner = self.cum[(self.cum > lo) & (self.cum < hi)]
         return point_at(self.route, np.concatenate([[lo], inner, [hi]]), self.cum)
 
-    def _gaps(self, lo: float, hi: float, rects: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _gaps(self, lo: float, hi: float, rects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the route between arc lengths lo and hi (sampled every 5 cm) runs between two
         of `rects` closer together than twice the margin: the indices of the two nearest
-        rectangles at each such sample and the route's distances to them, (G, 2) each
-        (and the samples' distances to every rectangle)."""
+        rectangles at each such sample and the route's distances to them, (G, 2) each."""
         pts = resample(self._route_piece(lo, hi), 0.05)
         d = signed_distance(pts, rects)
         two = np.argsort(d, axis=1, kind="stable")[:, :2]
         dd = np.take_along_axis(d, two, axis=1)
         narrow = dd.sum(axis=1) < 2 * self.settings.margin
-        return two[narrow], dd[narrow], d
+        return two[narrow], dd[narrow]
 
     def _replan(self, x: np.ndarray, t: int) -> None:
         """Re-route from the robot (drift pushed it off the route): the same
@@ -628,7 +636,7 @@ class MPCController:
         lo, hi = max(self.s - 0.5, 0.0), min(self.s + S.ref_spacing * N + 0.5, self.route_need)
         if self.route_tight and real.sum() >= 2 and lo < hi:
             # in a gap narrower than 2·margin, each side's margin bends to the route's distance
-            idx, dist, _ = self._gaps(lo, hi, sc.obstacles[slots[real]])
+            idx, dist = self._gaps(lo, hi, sc.obstacles[slots[real]])
             r_real = np.full(int(real.sum()), np.inf)
             np.minimum.at(r_real, idx.ravel(), dist.ravel())
             rho[real] = r_real
