@@ -44,25 +44,12 @@ def cmd_instances(a: argparse.Namespace) -> None:
 
 
 def instances_from_files(a: argparse.Namespace) -> None:
-    """Hand-written scenario files -> one instance set, reference length and difficulty
-    filled in; a scenario without a path for the disc fails the whole call (nothing written)."""
-    from .routing import path_problem
+    """Hand-written scenario files -> one instance set (dualmp/userscenario.py)."""
     from .scenario import write_instances
-    from .userscenario import load_scenario_file
+    from .userscenario import instances_from_files as convert
 
     robot = cfgmod.load(a.config).get("robot") if a.config else None
-    family, split = a.family or "custom", a.split or "eval"
-    scenarios = []
-    for path in a.from_files:
-        scenarios += load_scenario_file(path, robot, family, split, start_index=len(scenarios))
-    ids = [s.instance_id for s in scenarios]
-    dup = sorted({i for i in ids if ids.count(i) > 1})
-    if dup:
-        raise CLIError(f"scenario names must be unique: {', '.join(dup[:5])} occur more than once")
-    bad = [(s.instance_id, why) for s in scenarios if (why := path_problem(s))]
-    if bad:
-        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
-        raise CLIError(f"scenario {bad[0][0]} is unsolvable: {bad[0][1]}{more}; nothing written")
+    scenarios = convert(a.from_files, robot, a.family or "custom", a.split or "eval")
     write_instances(scenarios, a.out)
     _log(f"{len(scenarios)} scenarios from {len(a.from_files)} file(s) -> {a.out}")
 

@@ -147,6 +147,27 @@ def load_scenario_file(path: str | Path, robot: dict | None = None, family: str 
     return out
 
 
+def instances_from_files(paths: list[str | Path], robot: dict | None = None, family: str = "custom",
+                         split: str = "eval") -> list[Scenario]:
+    """The scenarios of several files as one instance set; ScenarioFileError (one line)
+    for duplicate names or a scenario without a path for the disc (`routing.path_problem`):
+    a benchmark with an impossible query in it is not written at all."""
+    from .routing import path_problem
+
+    scenarios: list[Scenario] = []
+    for path in paths:
+        scenarios += load_scenario_file(path, robot, family, split, start_index=len(scenarios))
+    ids = [s.instance_id for s in scenarios]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise ScenarioFileError(f"scenario names must be unique: {', '.join(dup[:5])} occur more than once")
+    bad = [(s.instance_id, why) for s in scenarios if (why := path_problem(s))]
+    if bad:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise ScenarioFileError(f"scenario {bad[0][0]} is unsolvable: {bad[0][1]}{more}; nothing written")
+    return scenarios
+
+
 def fill_reference(sc: Scenario) -> Scenario:
     """Set ref_length (NaN when the disc has no path into the goal region) and difficulty,
     as the families do."""

@@ -88,6 +88,9 @@ def test_instances_from_files_and_solve_through_the_cli(tmp_path, root, capsys):
     scs = read_instances(out)
     assert [s.instance_id for s in scs] == ["corridor", "open"] and {s.family for s in scs} == {"MINE"}
     assert all(math.isfinite(s.ref_length) and math.isfinite(s.difficulty) for s in scs)
+    twice = write(tmp_path / "again.yaml", {**GOOD, "name": "corridor"})
+    assert main(["instances", "--from", files[0], twice, "--out", str(tmp_path / "t.parquet")]) == 2
+    assert "names must be unique: corridor" in capsys.readouterr().err
     # the same scenario solved from the YAML file directly and from the instance set
     r1, r2 = tmp_path / "r1.parquet", tmp_path / "r2.parquet"
     assert main(["solve", "--instances", files[0], "--planner", "CBF", "--out", str(r1)]) == 0
