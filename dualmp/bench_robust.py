@@ -82,12 +82,15 @@ def write_robust_report(df: pd.DataFrame, out: Path, n: int, model: str | None, 
         "# Robustness benchmark (`dualmp bench robust`)", "",
         f"{n} tight scenarios (`dualmp.tight.robust_set({n})`: workspaces 3–40 m wide with aspect ratios "
         "0.25–4, 0–20 rectangles, starts and goals r_body + 1 mm … r_body + 0.5 m from the nearest rectangle, "
-        "gaps and corridors 2·r_body + 2 mm … + 0.3 m wide, goals near the workspace edge, every drift regime or "
-        "none, the drift scaled to at most 0.6·u_max per axis over the workspace), "
+        "gaps and corridors 2·r_body + 2 cm … + 0.3 m wide, goals near the workspace edge, every drift regime or "
+        "none (drift-free scenarios count as `sink` below), the drift scaled to at most 0.6·u_max per axis over "
+        "the workspace), "
         f"{int(df[df.planner == df.planner.iloc[0]].solvable.sum())} of them with a path for the disc (the exact "
         "reference route). One thread, "
         f"{platform.machine()}, Python {platform.python_version()}; wall time {wall_s / 60:.1f} min. "
-        "Success is the strict check (`metrics.verify`). S1 model: "
+        "Success is the strict check (`metrics.verify`); a false success is a rollout whose planner said "
+        "`reached` but the verifier rejects; unsolvable scenarios must fail at once with the reason "
+        "(`unsolvable: ...`). S1 model (NN and every DMP arm): "
         + (f"`{model}`." if model else "none (CBF and MPC only)."), "",
         "| planner | solved / solvable | success % (95 % CI) | step-0 failures on solvable | false successes | "
         "unsolvable reported as such | mean ms | " + " | ".join(f"{k} %" for k in kinds) + " |",
