@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from .geometry import Bounds, as_rects, in_bounds, min_signed_distance, segments_clear_of_rects
+from .geometry import (Bounds, as_rects, in_bounds, min_signed_distance, segment_rect_distance,
+                       segments_clear_of_rects, signed_distance)
 
 ARC_STEP = math.radians(15.0)
 
@@ -240,6 +241,95 @@ def guidance_route(scenario, clearance: float = 0.45) -> Route | None:
         return None
 
     return scenario.cached(f"guidance_route_{clearance:.4f}", make)
+
+
+def _anchor(p: np.ndarray, rects: np.ndarray, bounds, clearance: float, radius: float, body_radius: float) -> np.ndarray | None:
+    """The point nearest p, within `radius`, with `clearance` from every rectangle and
+    a straight line to p keeping body_radius (p itself when it already qualifies)."""
+    rho = np.linspace(0.0, radius, 9)[1:]
+    ang = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+    cand = np.concatenate([p[None], (p + rho[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)[None]).reshape(-1, 2)])
+    ok = in_bounds(cand, bounds) & (signed_distance(cand, rects).min(axis=1) >= clearance)
+    if ok.any():
+        ok &= segment_rect_distance(np.repeat(p[None], len(cand), 0), cand, rects).min(axis=1) >= body_radius
+    return cand[int(np.argmax(ok))] if ok.any() else None
+
+
+def anchored_route(scenario, clearance: float = 0.45) -> Route | None:
+    """A route for an end closer to a wall than the clearance: the shortest path with
+    that clearance (narrowed like `guidance_route`) between anchor points next to the
+    ends (within 0.6 m of the start, 0.8·goal_tol of the goal), joined to the true
+    ends by straight segments that keep the body radius.  `clearance` of the result
+    is the path's, not the joins'.  None when no anchors or no path exist."""
+
+    def make() -> Route | None:
+        r, rects = scenario.body_radius, scenario.obstacles
+        if len(rects) == 0:
+            return None
+        for c in (clearance, 0.5 * (clearance + r), r * 1.02):
+            c = max(c, r)
+            s = _anchor(scenario.start, rects, scenario.bounds, c, 0.6, r)
+            g = _anchor(scenario.goal, rects, scenario.bounds, c, 0.8 * scenario.goal_tol, r)
+            if s is None or g is None:
+                continue
+            rt = shortest_path(s, g, rects, scenario.bounds, c)
+            if rt is not None:
+                pts = np.vstack([scenario.start[None], rt.points, scenario.goal[None]])
+                keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+                pts = pts[keep]
+                return Route(pts, float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), c)
+        return None
+
+    return scenario.cached(f"anchored_route_{clearance:.4f}", make)
+
+
+def goal_region_route(scenario) -> Route | None:
+    """The reference route or, when the goal point itself is closer than r_body to a
+    rectangle (a hand-written scenario may put it there), the shortest route to a
+    point of the goal region (within goal_tol) that the disc can stand on: success
+    only asks for the goal region.  None when the disc has no way into it."""
+
+    def make() -> Route | None:
+        route = reference_route(scenario)
+        r, rects = scenario.body_radius, scenario.obstacles
+        if route is not None or not len(rects) or min_signed_distance(scenario.goal[None], rects)[0] >= r:
+            return route
+        if min_signed_distance(scenario.start[None], rects)[0] < r or not in_bounds(scenario.start, scenario.bounds)[0]:
+            return None
+        # candidates on rings around the goal, nearest first; one per direction is tried
+        rho = scenario.goal_tol * np.array([0.25, 0.5, 0.75, 0.95])
+        ang = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+        cand = scenario.goal + (rho[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)[None])
+        ok = in_bounds(cand.reshape(-1, 2), scenario.bounds).reshape(cand.shape[:2])
+        ok &= (min_signed_distance(cand.reshape(-1, 2), rects) >= r * (1 + 1e-6)).reshape(cand.shape[:2])
+        best = None
+        for k in range(len(ang)):
+            hit = np.flatnonzero(ok[:, k])
+            if len(hit):
+                rt = shortest_path(scenario.start, cand[hit[0], k], rects, scenario.bounds, r)
+                if rt is not None and (best is None or rt.length < best.length):
+                    best = rt
+        return best
+
+    return scenario.cached("goal_region_route", make)
+
+
+def path_problem(scenario) -> str:
+    """Why the disc has no collision-free path from the start into the goal region
+    ('' when it has one): a start outside the workspace or within r_body of a
+    rectangle, a goal outside the workspace, or no path (`goal_region_route`)."""
+    r, rects = scenario.body_radius, scenario.obstacles
+    for name, p in (("start", scenario.start), ("goal", scenario.goal)):
+        if not in_bounds(p, scenario.bounds)[0]:
+            return f"the {name} ({p[0]:g}, {p[1]:g}) lies outside the workspace {tuple(scenario.bounds)}"
+    if len(rects):
+        d = signed_distance(scenario.start[None], rects)[0]
+        if d.min() < r:
+            return (f"the start is {max(float(d.min()), 0.0):.3g} m from rectangle {int(np.argmin(d))}, "
+                    f"closer than the body radius {r:g}")
+    if goal_region_route(scenario) is None:
+        return f"no collision-free path for the disc (radius {r:g}) from the start into the goal region"
+    return ""
 
 
 # ---------------------------------------------------------------- polyline helpers
