@@ -11,6 +11,9 @@ configfile: "config/config.yaml"
 validate(config, "workflow/schemas/config.schema.yaml")
 
 
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"
@@ -31,4 +34,9 @@ rule all:
         rules.tables.output,
         rules.table4.output,
         rules.family_figures.input,
+        rules.report_files.input,
+        rules.qcomponents.output,
+        rules.hyper_tables.output,
+        rules.compute_table.output,
+        rules.charts.output,
     default_target: True

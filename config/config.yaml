@@ -166,3 +166,11 @@ dual:
   # and never cut S1 later than S2 could still finish from (0: off)
   deadline_pace: 0.15
   deadline_share: 0.7
+
+# Figures under reports/figures (paper appendix). quality_visuals: (family, eval index)
+# pairs of the "Visualising Trajectory Quality" figure (the paper's: Bugtrap scenario 6;
+# an index past the eval count is taken modulo it, and the figure says so);
+# family_instance: the eval index each family figure shows (MPC beside DMP-MPC).
+figures:
+  quality_visuals: [[BT, 6]]
+  family_instance: 0

@@ -41,13 +41,14 @@ def cmd_instances(a: argparse.Namespace) -> None:
 
 # ---------------------------------------------------------------- show
 def cmd_show(a: argparse.Namespace) -> None:
-    from .reports.figures import save_scenario_figure
-    from .scenario import read_instances
+    from .reports.trajectories import show_instance
 
-    scenarios = read_instances(a.instances)
-    if not 0 <= a.index < len(scenarios):
-        raise CLIError(f"index {a.index} out of range: {a.instances} holds {len(scenarios)} instances")
-    save_scenario_figure(scenarios[a.index], a.out)
+    if a.planners and not a.results_dir:
+        raise CLIError("--planners needs --results-dir (e.g. data/results)")
+    try:
+        show_instance(a.instances, a.index, a.out, a.results_dir, a.planners or (), a.trajectories_dir)
+    except (IndexError, FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
     _log(f"wrote {a.out}")
 
 
@@ -283,8 +284,110 @@ def cmd_table4(a: argparse.Namespace) -> None:
             raise CLIError(f"{path} lacks the stages {', '.join(missing)}")
         probes[(str(df["family"].iloc[0]), str(df["teacher"].iloc[0]))] = df
     t4 = table4(probes, stages)
-    paths = write_table4(t4, stages, a.out) + plot_continual(t4, stages, a.figures)
+    from .reports.cl_bands import with_q_intervals
+
+    paths = write_table4(t4, stages, a.out) + plot_continual(with_q_intervals(t4, probes, stages), stages, a.figures)
     _log(f"wrote {len(paths)} files: {', '.join(str(p) for p in paths)}")
+
+
+# ---------------------------------------------------------------- figures and report tables
+def _instance_and_runs(a: argparse.Namespace):
+    """The scenario at --index (modulo the set's size, with a note) and its planners' runs."""
+    from .reports.trajectories import default_trajectories_dir, load_runs, resolve_index
+    from .scenario import read_instances
+
+    scenarios = read_instances(a.instances)
+    try:
+        idx, note = resolve_index(a.index, len(scenarios))
+        sc = scenarios[idx]
+        runs = load_runs(a.results_dir, a.trajectories_dir or default_trajectories_dir(a.results_dir), sc.family,
+                         a.planners, sc.instance_id)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    if note:
+        _log(f"{a.instances}: {note}")
+    return sc, runs, note
+
+
+def cmd_family_figure(a: argparse.Namespace) -> None:
+    from .reports.trajectories import family_figure
+
+    sc, runs, _ = _instance_and_runs(a)
+    _log(f"wrote {', '.join(str(p) for p in family_figure(sc, runs, a.out))}")
+
+
+def cmd_families_figure(a: argparse.Namespace) -> None:
+    from .reports.trajectories import families_grid
+
+    panels = []
+    for path in a.instances:
+        b = argparse.Namespace(**{**vars(a), "instances": path})
+        sc, runs, _ = _instance_and_runs(b)
+        panels.append((sc, runs))
+    _log(f"wrote {', '.join(str(p) for p in families_grid(panels, a.out))}")
+
+
+def cmd_quality_figure(a: argparse.Namespace) -> None:
+    from .reports.trajectories import quality_figure
+
+    sc, runs, note = _instance_and_runs(a)
+    note = f"{sc.family} scenario {a.index}: {note}" if note else ""
+    _log(f"wrote {', '.join(str(p) for p in quality_figure(sc, runs, a.out, note))}")
+
+
+def cmd_charts(a: argparse.Namespace) -> None:
+    from .reports.charts import build_charts
+
+    try:
+        paths = build_charts(a.results_dir, a.out, a.families, a.planners)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+def cmd_qcomponents(a: argparse.Namespace) -> None:
+    from .reports.qcomponents import build_qcomponents
+
+    try:
+        paths = build_qcomponents(a.results_dir, a.out, a.families, a.planners)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+def cmd_compute(a: argparse.Namespace) -> None:
+    from .reports.compute import build_compute
+
+    cfg = cfgmod.load(a.config)
+    try:
+        paths = build_compute(a.benchmarks, a.out, cfg, a.planners)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+def cmd_hyper(a: argparse.Namespace) -> None:
+    from .reports.hyper import build_hyper
+
+    cfg = cfgmod.load(a.config)
+    for p in (a.base, a.dagger, a.continual):
+        if p and not Path(p).is_file():
+            raise CLIError(f"checkpoint {p} does not exist")
+    try:
+        paths = build_hyper(cfg, a.base, a.out, a.dagger, a.continual)
+    except (KeyError, ValueError) as exc:
+        raise CLIError(f"{exc}") from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+def cmd_html_table(a: argparse.Namespace) -> None:
+    from .reports.html import md_file_to_html
+
+    try:
+        md_file_to_html(a.md, a.out)
+    except FileNotFoundError as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {a.out}")
 
 
 # ---------------------------------------------------------------- bench
@@ -325,10 +428,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_instances)
 
-    s = sub.add_parser("show", help="draw one instance (workspace, obstacles, drift, reference route)")
+    s = sub.add_parser("show", help="draw one instance (workspace, obstacles, drift, reference route), "
+                                    "optionally with the evaluated trajectories of some planners")
     s.add_argument("--instances", required=True)
     s.add_argument("--index", type=int, default=0)
-    s.add_argument("--out", required=True)
+    s.add_argument("--out", required=True, help="PNG, 1050 x 750 pixels")
+    s.add_argument("--results-dir", help="evaluation results, e.g. data/results (needed with --planners)")
+    s.add_argument("--trajectories-dir", help="default: the results dir's sibling 'trajectories'")
+    s.add_argument("--planners", nargs="+", help="overlay these planners' trajectories, e.g. MPC DMP-MPC")
     s.set_defaults(func=cmd_show)
 
     s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
@@ -425,11 +532,72 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)
+
+    def runs_args(s, many: bool = False) -> None:
+        s.add_argument("--instances", required=True, nargs="+" if many else None)
+        s.add_argument("--index", type=int, default=0, help="taken modulo the number of instances")
+        s.add_argument("--results-dir", default="data/results")
+        s.add_argument("--trajectories-dir")
+        s.add_argument("--planners", nargs="+", required=True)
+        s.add_argument("--out", required=True, help="PNG (a PDF is written beside it)")
+
+    s = sub.add_parser("family-figure", help="one family's instance with its planners' trajectories")
+    runs_args(s)
+    s.set_defaults(func=cmd_family_figure)
+    s = sub.add_parser("families-figure", help="the families' instances in one grid (paper appendix figure)")
+    runs_args(s, many=True)
+    s.set_defaults(func=cmd_families_figure)
+    s = sub.add_parser("quality-figure", help="NN, CBF, MPC on one scenario with Q and its terms (paper appendix)")
+    runs_args(s)
+    s.set_defaults(func=cmd_quality_figure)
+
+    for name, func, hlp in (("charts", cmd_charts, "charts of Tables 2 and 3 (success, runtime) with CIs"),
+                            ("qcomponents", cmd_qcomponents, "mean eta_path, eta_smooth, eta_clear and Q with CIs")):
+        s = sub.add_parser(name, help=hlp)
+        s.add_argument("--results-dir", default="data/results")
+        s.add_argument("--families", nargs="+", required=True)
+        s.add_argument("--planners", nargs="+", required=True)
+        s.add_argument("--out", required=True, help="charts: the PNG; qcomponents: the table directory")
+        s.set_defaults(func=func)
+
+    s = sub.add_parser("compute", help="compute table from the rules' benchmark files, with the machine")
+    s.add_argument("--benchmarks", default="benchmarks")
+    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--planners", nargs="+", required=True)
+    s.add_argument("--out", default="reports/tables")
+    s.set_defaults(func=cmd_compute)
+
+    s = sub.add_parser("hyper", help="hyperparameter tables from the config and the S1 checkpoints")
+    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--base", required=True, help="a base S1 checkpoint")
+    s.add_argument("--dagger", help="a DAgger-round checkpoint")
+    s.add_argument("--continual", help="a continual-learning block checkpoint")
+    s.add_argument("--out", default="reports/tables")
+    s.set_defaults(func=cmd_hyper)
+
+    s = sub.add_parser("html-table", help="a table's Markdown file as an HTML page (for the Snakemake report)")
+    s.add_argument("--md", required=True)
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_html_table)
     return p
+
+
+def _configure_logging() -> None:
+    """INFO records (progress lines) to stderr, which every rule sends to its log file."""
+    import logging
+
+    root = logging.getLogger("dualmp")
+    if not root.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
+        root.addHandler(h)
+        root.setLevel(logging.INFO)
+        root.propagate = False
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _configure_logging()
     try:
         args.func(args)
     except (CLIError, cfgmod.ConfigError, InstanceFileError) as exc:

@@ -156,9 +156,12 @@ def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str 
 
     `row(sc, rollout, label) -> dict` builds the result row (default `result_row`;
     the dual configurations pass one that fills the S1/S2 split)."""
+    from .progress import Progress
+
     label = label or getattr(planner, "name", "planner")
     row = row or result_row
     rows, trajs, rollouts = [], [], []
+    progress = Progress(len(scenarios), f"solve {label}")
     for sc in scenarios:
         ro = solve_one(planner, sc, budget_s)
         r = row(sc, ro, label)
@@ -168,6 +171,7 @@ def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str 
         if log:
             log(f"{sc.instance_id} {label}: success={r['success']} solved_by={r['solved_by']} "
                 f"escalated={r['escalated']} status={r['status']} {r['runtime_ms']:.0f} ms {r['error']}")
+        progress.step(sc.instance_id)
     return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
             pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
 

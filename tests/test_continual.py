@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dualmp.reports.continual import PROBE_COLUMNS, probe_frame, stage_names, table4, write_table4
+from dualmp.reports.continual import PROBE_COLUMNS, plot_continual, probe_frame, stage_names, table4, write_table4
 
 
 def _stage(tmp_path, name, success, quality):
@@ -44,3 +44,33 @@ def test_stages_must_cover_the_same_instances(tmp_path):
     b = _stage(tmp_path, "B0", [True], [0.5])
     with pytest.raises(ValueError, match="B0"):
         probe_frame({"Base": a, "B0": b}, "LS", "cbf")
+
+
+def test_figures_are_a_grid_with_bands_and_paper_markers(tmp_path):
+    from PIL import Image
+
+    from dualmp.reports.cl_bands import with_q_intervals
+    from dualmp.reports.tables import bootstrap_ci
+
+    stages = stage_names(1)
+    rng = np.random.default_rng(0)
+    probes = {}
+    for fam in ("LS", "DC", "SW", "MB"):
+        for t in ("cbf", "mpc"):
+            files = {}
+            for st in stages:
+                s = rng.random(12) < 0.6
+                (tmp_path / fam / t).mkdir(parents=True, exist_ok=True)
+                files[st] = _stage(tmp_path / fam / t, st, list(s), list(np.where(s, rng.random(12), np.nan)))
+            probes[fam, t] = probe_frame(files, fam, t)
+    t4 = with_q_intervals(table4(probes, stages), probes, stages)
+    d = probes["DC", "mpc"]
+    d = d[(d["stage"] == "B0") & d["success"]]
+    r = t4[(t4["family"] == "DC") & (t4["teacher"] == "mpc")].iloc[0]
+    assert (r["q_B0_lo"], r["q_B0_hi"]) == bootstrap_ci(d["quality"].to_numpy(float), "mean")
+    assert r["q_B0_lo"] <= r["q_B0"] <= r["q_B0_hi"]
+    paths = plot_continual(t4, stages, tmp_path / "fig")
+    assert sorted(p.name for p in paths) == sorted(f"continual_{w}.{e}" for w in ("success", "quality")
+                                                   for e in ("png", "pdf"))
+    w, h = Image.open(tmp_path / "fig/continual_success.png").size
+    assert w == 1050 and 600 < h < 800  # a 2 x 3 grid (two rows for four families), not a strip

@@ -117,3 +117,25 @@ def test_bad_demonstrations_are_rejected(demos):
         train_model(df, scs, {"epoch": 3})
     assert DEFAULT_WEIGHTS == {"u": 1.0, "x": 1.0, "dir": 0.25, "spd": 0.25, "prog": 0.5, "roll": 0.5,
                                "smo": 0.10, "obs": 0.25}
+
+
+def test_log_is_written_as_epochs_finish_and_progress_is_logged(demos, tmp_path, monkeypatch, caplog):
+    import logging
+
+    import dualmp.learning.train as train
+
+    df, scs = demos
+    seen = []
+    real = train.write_log
+
+    def spy(rows, path):  # the file on disk after each call has one row per finished epoch
+        real(rows, path)
+        seen.append(len(pd.read_csv(path)))
+
+    monkeypatch.setattr(train, "write_log", spy)
+    with caplog.at_level(logging.INFO, logger="dualmp.progress"):
+        train_model(df, scs, {"epochs": 3, "seed": 5}, log_csv=tmp_path / "log.csv")
+    assert seen == [1, 2, 3]
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("train epoch")]
+    assert [ln.split(",")[0] for ln in lines] == ["train epoch 1/3", "train epoch 2/3", "train epoch 3/3"]
+    assert all("ETA" in ln and "val_loss" in ln for ln in lines)

@@ -105,9 +105,11 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
     """Roll S1 out on every scenario and relabel the rejected ones.
 
     Returns (DAgger rows with DAGGER_COLUMNS, one summary row per scenario)."""
+    from ..progress import Progress
     from ..solve import solve_one
 
     frames, summary = [], []
+    progress = Progress(len(scenarios), f"dagger {teacher_name}")
     for sc in scenarios:
         t0 = time.perf_counter()
         ro = solve_one(s1, sc, budget_s)
@@ -123,6 +125,7 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
         if log:
             log(f"{sc.instance_id}: S1 {'accepted' if ok else ro.status}, "
                 f"{row['labels_ok']}/{row['relabelled']} relabels ({time.perf_counter() - t0:.1f} s)")
+        progress.step(sc.instance_id)
     rows = (pd.concat(frames, ignore_index=True) if frames
             else pd.DataFrame({c: pd.Series(dtype=float) for c in DAGGER_COLUMNS}))
     rows["step"] = rows["step"].astype("int64")

@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import csv
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +41,7 @@ from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, ap
                      rollout_terms, supervised_terms, weighted_sum)
 from .model import ModelConfig, S1Policy
 from ..dynamics import step_torch
+from ..progress import Progress
 
 FORMAT = "dualmp-s1-policy"
 FORMAT_VERSION = 1
@@ -354,6 +356,7 @@ def train_model(
     n_batches = 0
     cap = cfg["max_rows_per_epoch"]
     n_epoch = len(tr_rows) if cap is None else max(1, min(len(tr_rows), int(cap)))
+    progress = Progress(int(cfg["epochs"]), "train epoch")
     for epoch in range(1, int(cfg["epochs"]) + 1):
         t_ep = time.perf_counter()
         if weighted:
@@ -393,10 +396,11 @@ def train_model(
         log_rows.append(row)
         if score < best["loss"]:
             best = {"loss": score, "epoch": epoch, "state": copy.deepcopy(model.state_dict())}
+        if log_csv is not None:  # as epochs finish, so a running job's curve can be watched
+            write_log(log_rows, log_csv)
+        progress.step(f"loss {row['loss']:.4g}, val_loss {row['val_loss']:.4g}")
     model.load_state_dict(best["state"])
     seconds = time.perf_counter() - t_start
-    if log_csv is not None:
-        write_log(log_rows, log_csv)
     info = {
         "best_epoch": int(best["epoch"]),
         "best_val_loss": float(best["loss"]) if len(va_rows) else math.nan,
@@ -410,14 +414,17 @@ def train_model(
 
 
 def write_log(rows: list[dict], path: str | Path) -> None:
+    """The per-epoch CSV, replaced atomically (a reader never sees half a file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = ["epoch", "loss", *TERMS, "val_loss", *[f"val_{k}" for k in TERMS], "lr", "seconds"]
-    with path.open("w", newline="") as fh:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with tmp.open("w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         wr.writeheader()
         for r in rows:
             wr.writerow({c: r.get(c, math.nan) for c in cols})
+    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------- checkpoints

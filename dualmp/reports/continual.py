@@ -91,27 +91,78 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -
 
 def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:
     """Figs. CL from ``table4``'s rows: S1 success and mean Q of its successes against
-    the stage, one panel per family, one curve per teacher."""
+    the stage, one panel per family (grid of up to three columns), one curve per
+    teacher. Success carries its Wilson 95 % band (table4's ``{stage}_lo/_hi``) and
+    the paper's Table 4 values as open markers; Q a band only where table4 has
+    ``q_{stage}_lo/_hi``, and the paper's ΔQ in the panel title (it publishes no
+    per-stage Q)."""
+    import math
+
+    from .figures import save_figure
+    from .paper_values import PAPER_TABLE4_DELTA_Q, PAPER_TABLE4_SUCCESS
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fams = list(dict.fromkeys(t4["family"]))
+    colors = {"cbf": "tab:green", "mpc": "tab:blue"}
+    x = np.arange(len(stages))
+    ncol = min(3, len(fams))
+    nrow = math.ceil(len(fams) / ncol)
     paths = []
     for what, ylabel in (("success", "S1 success on the probe set (%)"), ("quality", "mean Q of S1 successes")):
-        cols = list(stages) if what == "success" else [f"q_{st}" for st in stages]
-        fig, axes = plt.subplots(1, len(fams), figsize=(2.6 * len(fams), 2.6), squeeze=False, sharey=True)
-        for ax, fam in zip(axes[0], fams):
+        fig, axes = plt.subplots(nrow, ncol, figsize=(7.0, 2.1 * nrow + 0.9), squeeze=False, sharex=True,
+                                 sharey=(what == "success"))
+        paper_dq: list[str] = []
+        for ax, fam in zip(axes.flat, fams):
+            notes = []
             for r in t4[t4["family"] == fam].itertuples(index=False):
-                ax.plot(range(len(stages)), [getattr(r, c) for c in cols], "o-", ms=3,
-                        label=f"{r.teacher.upper()}-taught")
-            ax.set_xticks(range(len(stages)), stages, fontsize=7)
-            ax.set_title(fam, fontsize=9)
+                d, t = r._asdict(), r.teacher
+                c = colors.get(t, "tab:gray")
+                cols = list(stages) if what == "success" else [f"q_{st}" for st in stages]
+                ax.plot(x, [d[k] for k in cols], "o-", ms=3.5, lw=1.4, color=c, label=f"{t.upper()}-taught (ours)")
+                lo, hi = [f"{k}_lo" for k in cols], [f"{k}_hi" for k in cols]
+                if all(k in d for k in lo + hi):
+                    ax.fill_between(x, [d[k] for k in lo], [d[k] for k in hi], color=c, alpha=0.15, lw=0,
+                                    label=f"{t.upper()}-taught 95 % CI")
+                paper = PAPER_TABLE4_SUCCESS.get((fam, t), {})
+                if what == "success" and paper:
+                    px = [i for i, st in enumerate(stages) if st in paper]
+                    ax.plot(px, [paper[stages[i]] for i in px], "D", ms=4, mfc="none", mec=c, mew=1.0,
+                            label=f"{t.upper()}-taught (paper)")
+                if what == "quality" and (fam, t) in PAPER_TABLE4_DELTA_Q:
+                    notes.append(f"{PAPER_TABLE4_DELTA_Q[fam, t]:+.3f}")
+            n = int(t4.loc[t4["family"] == fam, "n"].iloc[0])
+            ax.set_title(f"{fam} (n = {n} probe instances)", fontsize=8.5)
+            if notes:
+                paper_dq.append(f"{fam} {' / '.join(notes)}")
+            ax.set_xticks(x, stages, fontsize=8)
+            ax.tick_params(axis="y", labelsize=8)
             ax.grid(alpha=0.3)
-        axes[0][0].set_ylabel(ylabel, fontsize=8)
-        axes[0][-1].legend(fontsize=7)
-        fig.tight_layout()
+        for k, ax in enumerate(axes.flat):
+            if k >= len(fams):
+                ax.set_visible(False)
+            elif k + ncol >= len(fams):  # nothing drawn below it: it shows the stage labels
+                ax.xaxis.set_tick_params(labelbottom=True)
+        for ax in axes[:, 0]:
+            ax.set_ylabel(ylabel if nrow == 1 else ylabel.replace(" on the probe set", ""), fontsize=8.5)
+        if what == "success":
+            for ax in axes.flat:
+                ax.set_ylim(-3, 103)
+        h, l = axes.flat[0].get_legend_handles_labels()
+        order = sorted(range(len(l)), key=lambda i: (["(ours)" in l[i], "CI" in l[i], "(paper)" in l[i]].index(True)
+                                                     if any(k in l[i] for k in ("(ours)", "CI", "(paper)")) else 3, i))
+        foot = 0.035 * (1 + math.ceil(len(paper_dq) / 3)) if paper_dq else 0.0
+        fig.legend([h[i] for i in order], [l[i] for i in order], loc="lower center", ncol=3, fontsize=8,
+                   frameon=False, bbox_to_anchor=(0.5, foot))
+        if paper_dq:
+            lines = ["; ".join(paper_dq[i:i + 3]) for i in range(0, len(paper_dq), 3)]
+            fig.text(0.5, 0.01, "\n".join(["Paper's ΔQ (Base → B4), CBF / MPC-taught:"] + lines), ha="center",
+                     va="bottom", fontsize=7.5)
+        bottom = (0.30 if nrow == 1 else 0.20) + foot
+        fig.supxlabel("stage: Base (bootstrap policy), then after continual-learning block k", fontsize=8.5,
+                      y=bottom - (0.13 if nrow == 1 else 0.085))
+        fig.subplots_adjust(left=0.09, right=0.98, top=0.94, bottom=bottom, wspace=0.25, hspace=0.35)
         for ext in ("png", "pdf"):
-            path = out_dir / f"continual_{what}.{ext}"
-            fig.savefig(path, dpi=150)
-            paths.append(path)
+            paths += save_figure(fig, out_dir / f"continual_{what}.{ext}", dpi=150)
         plt.close(fig)
     return paths

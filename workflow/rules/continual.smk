@@ -106,7 +106,13 @@ rule table4:
         expand("data/continual/{family}/{teacher}/probe.parquet", family=FAMILIES, teacher=TEACHERS),
     output:
         expand("reports/tables/table4.{ext}", ext=["md", "csv", "tex"]),
-        expand("reports/figures/continual_{what}.{ext}", what=["success", "quality"], ext=["png", "pdf"]),
+        report("reports/figures/continual_success.png", caption="../report/continual_success.rst",
+               category="2 Continual learning",
+               labels={"paper label": "fig:continual_learning_succ", "artefact": "continual_success"}),
+        report("reports/figures/continual_quality.png", caption="../report/continual_quality.rst",
+               category="2 Continual learning",
+               labels={"paper label": "fig:continual_learning_quality", "artefact": "continual_quality"}),
+        expand("reports/figures/continual_{what}.pdf", what=["success", "quality"]),
     params:
         blocks=CL_BLOCKS,
     log:
