@@ -111,6 +111,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert sorted(zip(t4["family"], t4["teacher"])) == sorted((f, t) for f in ("LS", "BT") for t in ("cbf", "mpc"))
     for what in ("success", "quality"):
         assert (tmp_path / f"reports/figures/continual_{what}.png").stat().st_size > 1000
+    _check_report_artefacts(tmp_path, test_cfg, planners, ("LS", "BT"))
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
@@ -128,3 +129,85 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     after = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
     timing = ["runtime_ms", "s1_ms", "s2_ms"]
     pd.testing.assert_frame_equal(before.drop(columns=timing), after.drop(columns=timing))
+    # the HTML report of the finished run holds every table and figure with its caption
+    _snake(tmp_path, "--report", "report.html", *cfgs)
+    page = (tmp_path / "report.html").read_text()
+    for name in ("table2.html", "table3.html", "table4.html", "table5.html", "comparison.html", "qcomponents.html",
+                 "compute.html", "compute_families.html", "hyper_s1.html", "hyper_settings.html",
+                 "success_runtime.png", "continual_success.png", "continual_quality.png", "families.png",
+                 "LS.png", "BT.png", "quality_visuals_BT_6.png"):
+        assert name in page, name
+    for caption in ("Visualising Trajectory Quality", "appendix_compute", "log axis", "Wilson 95 % intervals",
+                    "dual-process motion planning, reproduced"):
+        assert caption in page, caption
+
+
+def _png_size(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def _check_report_artefacts(tmp_path, cfg, planners, fams):
+    """The issue-12 artefacts of `all`: present, well-formed, and equal to a recomputation."""
+    r = tmp_path / "reports"
+    n_eval = cfg["splits"]["eval"]["count"]
+    # family figures (MPC and DMP-MPC trajectories), the paper's grid, the quality visuals
+    for fam in fams:
+        assert _png_size(r / f"figures/families/{fam}.png") == (1050, 750)
+        assert (r / f"figures/families/{fam}.pdf").stat().st_size > 5000
+    assert _png_size(r / "figures/families.png")[0] == 1050
+    (fam, idx), = cfg["figures"]["quality_visuals"]
+    assert _png_size(r / f"figures/quality_visuals_{fam}_{idx}.png") == (1050, 690)
+    log = (tmp_path / f"logs/figures/quality_visuals_{fam}_{idx}.log").read_text()
+    assert f"index {idx} mod {n_eval} = {idx % n_eval}" in log  # the fallback is said, not silent
+    # the CL figures are a grid (one row for two families), not a strip
+    assert _png_size(r / "figures/continual_success.png") == (1050, 450)
+    # charts: the plotted numbers are Table 3's
+    ch = pd.read_csv(r / "figures/success_runtime.csv").set_index(["planner", "family"])
+    t3 = pd.read_csv(r / "tables/table3.csv").set_index(["planner", "family"])
+    assert len(ch) == len(planners) * (len(fams) + 1)
+    for key in ("success_pct", "success_pct_lo", "rt_mean_ms", "rt_mean_ms_hi"):
+        for pl in planners:
+            for f in fams:
+                assert ch.loc[(pl, f), key] == pytest.approx(t3.loc[(pl, f), key], nan_ok=True), (pl, f, key)
+    # Q components: one row per (planner, family) plus the macro rows; means recomputed from the results
+    qc = pd.read_csv(r / "tables/qcomponents.csv").set_index(["planner", "family"])
+    assert len(qc) == len(planners) * (len(fams) + 1)
+    for pl in planners:
+        for f in fams:
+            res = pd.read_parquet(tmp_path / f"data/results/{f}/{pl}.parquet")
+            ok = res[res["success"].astype(bool)]
+            for col in ("eta_path", "eta_smooth", "eta_clear", "quality"):
+                want = ok[col].mean() if len(ok) else np.nan
+                assert qc.loc[(pl, f), col] == pytest.approx(want, nan_ok=True), (pl, f, col)
+            assert qc.loc[(pl, f), "n_success"] == len(ok)
+    # compute: every job of this run's stages, from the benchmark files
+    cp = pd.read_csv(r / "tables/compute.csv").set_index("stage")
+    shards = cfg["evaluate"]["shards"]
+    for pl in planners:
+        assert cp.loc[f"evaluation: {pl}", "jobs"] == len(fams) * shards
+    assert cp.loc["instances", "jobs"] == 3 * len(fams)
+    assert cp.loc["S1 base training", "jobs"] == 2 * len(fams)
+    assert cp.loc["total", "wall_s"] == pytest.approx(cp.drop("total")["wall_s"].sum())
+    assert "Machine: CPU:" in (r / "tables/compute.md").read_text()
+    # hyperparameters from the checkpoint and the config actually used
+    hs = pd.read_csv(r / "tables/hyper_s1.csv", keep_default_na=False).set_index("description")
+    assert hs.loc["Dimensions of the MLP prediction head", "ours"] == "448→256→256→2"
+    st = pd.read_csv(r / "tables/hyper_settings.csv", keep_default_na=False).set_index("description")
+    assert st.loc["Baseline training epochs", "ours"] == str(cfg["s1"]["train"]["epochs"])
+    # every table as an HTML page for the report
+    for t in ("table2", "table3", "table4", "table5", "comparison", "qcomponents", "compute", "compute_families",
+              "hyper_s1", "hyper_settings"):
+        page = (r / f"html/{t}.html").read_text()
+        assert page.count("<table>") >= 1 and "<td>" in page, t
+    # progress lines in the rules' logs; the training CSV has every epoch
+    ev = (tmp_path / "logs/eval/LS/MPC/shard_0.log").read_text()
+    assert "solve MPC 1/" in ev and "ETA" in ev
+    tr = (tmp_path / "logs/models/LS/cbf/base.log").read_text()
+    n_ep = cfg["s1"]["train"]["epochs"]
+    assert f"train epoch {n_ep}/{n_ep}" in tr
+    assert len(pd.read_csv(tmp_path / "data/models/LS/cbf/base_training.csv")) == n_ep
+    dg = (tmp_path / "logs/dagger/LS/cbf/round1.log").read_text()
+    assert f"dagger cbf {cfg['splits']['train']['count']}/{cfg['splits']['train']['count']}" in dg

@@ -75,6 +75,19 @@ properties:
       eval: {$ref: "#/definitions/split"}
       probe: {$ref: "#/definitions/split"}
   max_draws: {type: integer, minimum: 1}
+  figures:
+    type: object
+    additionalProperties: false
+    description: "reports/figures settings: the quality-visuals (family, eval index) pairs and the family figures' eval index"
+    properties:
+      quality_visuals:
+        type: array
+        items:
+          type: array
+          prefixItems: [{enum: [LS, DC, SW, MB, LSM, BT]}, {type: integer, minimum: 0}]
+          minItems: 2
+          maxItems: 2
+      family_instance: {type: integer, minimum: 0}
   robot:
     type: object
     additionalProperties: false
@@ -250,29 +263,3 @@ properties:
       first_window: {type: integer, minimum: 0}
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
-  figures:
-    type: object
-    additionalProperties: false
-    description: "reports/figures settings: the quality-visuals (family, eval index) pairs and the family figures' eval index"
-    properties:
-      quality_visuals:
-        type: array
-        items:
-          type: array
-          prefixItems: [{enum: [LS, DC, SW, MB, LSM, BT]}, {type: integer, minimum: 0}]
-          minItems: 2
-          maxItems: 2
-      family_instance: {type: integer, minimum: 0}
-  figures:
-    type: object
-    additionalProperties: false
-    description: "reports/figures settings: the quality-visuals (family, eval index) pairs and the family figures' eval index"
-    properties:
-      quality_visuals:
-        type: array
-        items:
-          type: array
-          prefixItems: [{enum: [LS, DC, SW, MB, LSM, BT]}, {type: integer, minimum: 0}]
-          minItems: 2
-          maxItems: 2
-      family_instance: {type: integer, minimum: 0}
