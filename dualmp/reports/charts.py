@@ -82,12 +82,12 @@ def plot_charts(df: pd.DataFrame, out: str | Path) -> list[Path]:
     axes[1].yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axes[1].yaxis.set_major_formatter(FuncFormatter(_ms))
     axes[1].yaxis.set_minor_formatter(NullFormatter())
-    labels = [f"{g}\n(Table 2)" if g == MACRO else g for g in groups]
+    n = df.groupby("family", sort=False)["n"].first()
+    labels = [f"{g} (Table 2)\nn = {int(n[g])}" if g == MACRO else f"{g}\nn = {int(n[g])}" for g in groups]
     axes[1].set_xticks(range(len(groups)), labels, fontsize=8)
-    axes[1].set_xlabel("family (Table 3) and macro-average over families (Table 2)", fontsize=9)
-    n = df[df["family"] != MACRO].groupby("family", sort=False)["n"].first()
-    axes[0].set_title("Success and mean planning runtime with 95 % CIs "
-                      f"(n per family: {', '.join(f'{f} {int(v)}' for f, v in n.items())})", fontsize=9)
+    axes[1].set_xlabel("family (Table 3) and macro-average over the families (Table 2); n: eval instances",
+                       fontsize=9)
+    axes[0].set_title("Success and mean planning runtime per configuration, 95 % CIs", fontsize=9)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=min(len(planners), 6), fontsize=8,
                frameon=False)
     fig.subplots_adjust(left=0.1, right=0.98, top=0.94, bottom=0.17, hspace=0.12)

@@ -148,7 +148,8 @@ def families_grid(panels: list[tuple[Scenario, dict[str, Run]]], out: str | Path
     n = len(panels)
     ncol = min(3, n)
     nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(7.0, 2.55 * nrow + 0.9), squeeze=False)
+    height = 2.55 * nrow + 0.6
+    fig, axes = plt.subplots(nrow, ncol, figsize=(7.0, height), squeeze=False)
     for ax, (sc, runs) in zip(axes.flat, panels):
         draw_family(ax, sc, runs, fontsize=7.5)
         scores = " · ".join(f"{p} Q {r.quality:.2f}" if r.success else f"{p} failed" for p, r in runs.items())
@@ -163,8 +164,8 @@ def families_grid(panels: list[tuple[Scenario, dict[str, Run]]], out: str | Path
     hs = [k[0] for k in keep] + ref[:1] + [inflation_handle(panels[0][0])]
     ls = [k[1] for k in keep] + (["reference route"] if ref else []) + [hs[-1].get_label()]
     fig.legend(hs, ls, loc="lower center", ncol=3, fontsize=7.5, frameon=False)
-    fig.subplots_adjust(left=0.09, right=0.98, top=0.95, bottom=0.9 / (2.55 * nrow + 0.9) + 0.05,
-                        wspace=0.35, hspace=0.45)
+    fig.subplots_adjust(left=0.09, right=0.98, top=1 - 0.38 / height, bottom=0.95 / height, wspace=0.35,
+                        hspace=0.45)
     paths = save_figure(fig, out, pdf=True)
     plt.close(fig)
     return paths
