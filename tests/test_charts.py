@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
+from dualmp.configurations import registry
 from dualmp.reports.charts import build_charts
 from dualmp.reports.tables import build_tables
 
@@ -15,8 +16,10 @@ def test_chart_numbers_equal_tables_2_and_3(tmp_path):
     write_results(tmp_path / "r", two_by_two())
     paths = build_charts(tmp_path / "r", tmp_path / "f" / "success_runtime.png", ["A", "B"], ["CBF", "MPC"])
     assert sorted(p.suffix for p in paths) == [".csv", ".pdf", ".png"]
-    assert Image.open(paths[0]).size == (1050, 840)
-    build_tables(tmp_path / "r", tmp_path / "t", ["A", "B"], ["CBF", "MPC"])
+    assert Image.open(paths[0]).size == (1050, 825)  # 5.3 in + one legend row of 0.2 in, at 150 dpi
+    reg = registry({"configurations": {"CBF": {"label": "CBF", "s2": {"planner": "cbf"}},
+                                       "MPC": {"label": "MPC", "s2": {"planner": "mpc"}}}})
+    build_tables(tmp_path / "r", tmp_path / "t", ["A", "B"], reg)
     ch = pd.read_csv(tmp_path / "f" / "success_runtime.csv").set_index(["planner", "family"])
     t3 = pd.read_csv(tmp_path / "t" / "table3.csv").set_index(["planner", "family"])
     t2 = pd.read_csv(tmp_path / "t" / "table2.csv").set_index("planner")

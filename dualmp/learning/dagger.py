@@ -1,6 +1,6 @@
 """DAgger relabelling: System-2 corrections on the states System-1 itself visits.
 
-Paper §Continual learning and DESIGN §6: on an instance where S1's rollout is
+Paper §Continual learning and docs/spec.md §DAgger: on an instance where S1's rollout is
 rejected, ``states`` states evenly spaced along that rollout are each solved by
 the arm's S2 teacher from that state; every successful S2 solution becomes a
 demonstration trajectory (one row per state–control pair, ``traj_id``
@@ -79,7 +79,7 @@ def relabel(sc: Scenario, states: np.ndarray, teacher, settings: DaggerSettings,
 
     Returns the demonstration frames of the successful solutions and a summary
     of the attempts (failures are counted, with their reasons, never raised)."""
-    from ..solve import solve_one
+    from ..rollout import solve_one
 
     xs = np.asarray(states, dtype=float).reshape(-1, 2)
     last_ok = verified_prefix(sc, xs)
@@ -106,7 +106,7 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
 
     Returns (DAgger rows with DAGGER_COLUMNS, one summary row per scenario)."""
     from ..progress import Progress
-    from ..solve import solve_one
+    from ..rollout import solve_one
 
     frames, summary = [], []
     progress = Progress(len(scenarios), f"dagger {teacher_name}")

@@ -1,4 +1,4 @@
-"""Demonstrations: rows of successful teacher rollouts (DESIGN §7).
+"""Demonstrations: rows of successful teacher rollouts (docs/data.md).
 
 ``data/demos/{family}/{teacher}.parquet`` has one row per state–control pair:
 instance_id, family, teacher, step (0..T-1), x, y (state at that step),
@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..dynamics import drift_np
-from ..planners.base import InfeasibleStep, Rollout
+from ..rollout import InfeasibleStep, Rollout
 from ..routing import arc_lengths, guidance_route, point_at, project
 from ..scenario import Scenario
 

@@ -37,14 +37,13 @@ import pandas as pd
 
 from ..metrics import correctness, verify
 from ..scenario import Scenario
+from ..rollout import Rollout
 from ..routing import guidance_route
-from .base import Rollout
 from .handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
                        residual_scenario, verified_prefix)
 
 MODES = ("mc", "gate")
 HANDOVERS = ("restart", "interleave")
-CONFIGURATIONS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")
 GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
 
 
@@ -138,15 +137,6 @@ class DualOutcome:
         d["runtime_ms"] = self.runtime_ms
         return d
 
-    @classmethod
-    def from_rollout(cls, rollout: Rollout) -> "DualOutcome | None":
-        """The outcome a DualPlanner stored in ``rollout.stats['dual']`` (None if absent)."""
-        d = (rollout.stats or {}).get("dual")
-        if not isinstance(d, dict):
-            return None
-        names = {f for f in cls.__dataclass_fields__}
-        return cls(**{k: v for k, v in d.items() if k in names})
-
 
 @dataclass
 class DualSettings:
@@ -172,6 +162,9 @@ class DualSettings:
     #                              of the steps left (at deadline_pace; 0: off)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
+    # (ours) a warm-starting configuration warm-starts S2 only from a rejected S1 rollout whose
+    # confidence is at least this (0: always, the paper's DMP-Warm; above 1: never, i.e. cold)
+    warm_confidence: float = 0.0
 
 
 # ---------------------------------------------------------------- planner
@@ -197,9 +190,11 @@ class DualPlanner:
     """S1 + S2 under the metacognitive controller (Planner protocol).
 
     ``plan()`` returns the chosen Rollout (source = the system that produced
-    it; wall time = s1 + s2; ``stats['dual']`` = the DualOutcome as a dict,
+    it; wall time = s1 + s2; ``outcome`` = the typed DualOutcome,
     ``stats['s1']`` / ``stats['s2']`` the systems' own statistics);
     ``plan_with_outcome()`` also returns the DualOutcome itself.
+    Configurations by name (NN, DMP-MPC, DMP-MPC-paper, ...) are built from
+    the config's registry by ``dualmp.configurations``.
     """
 
     def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
@@ -207,7 +202,8 @@ class DualPlanner:
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
                  max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
-                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0) -> None:
+                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0,
+                 warm_confidence: float = 0.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -239,6 +235,9 @@ class DualPlanner:
             raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
         self.s1, self.s2 = s1, s2
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
+        if not warm_confidence >= 0:
+            raise ValueError(f"warm_confidence must be >= 0, got {warm_confidence}")
+        self.warm_confidence = float(warm_confidence)
         self.time_quantile, self.time_neighbours = float(time_quantile), int(time_neighbours)
         self.budget_factor = float(budget_factor)
         s2n = getattr(s2, "name", type(s2).__name__)
@@ -296,6 +295,10 @@ class DualPlanner:
             name = getattr(planner, "name", type(planner).__name__)
             return Rollout(sc.start[None], np.zeros((0, 2)), "error", name, time.perf_counter() - t0, {},
                            f"{exc.__class__.__name__}: {exc}", confidence=0.0)
+
+    def _warm_from(self, confidence: float) -> bool:
+        """Warm-start S2 from this rejected S1 rollout? (the confidence gate, ours)"""
+        return self.warm and confidence >= self.warm_confidence
 
     def _prepare_s2(self, sc: Scenario) -> None:
         prep = getattr(self.s2, "prepare", None)
@@ -396,7 +399,7 @@ class DualPlanner:
 
         t1 = time.perf_counter()
         out.s1_ms = 1e3 * (t1 - t0) - out.s2_ms
-        warm = np.array(ro1.states, dtype=float) if self.warm and len(ro1.states) > 1 else None
+        warm = np.array(ro1.states, dtype=float) if self._warm_from(conf1) and len(ro1.states) > 1 else None
         out.escalated, out.warm_started = True, warm is not None
         ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
         ok2, c2 = _score(sc, ro2)
@@ -465,7 +468,7 @@ class DualPlanner:
                 xs.append(cut_states[: k + 1] if not xs else cut_states[1: k + 1])
                 us.append(cut_controls[:k])
                 # DMP-Warm: S2 is warm-started from the rejected part of S1's rollout, from the cut on
-                rejected = cut_states[k:] if self.warm and len(cut_states) - k > 1 else None
+                rejected = cut_states[k:] if self._warm_from(out.s1_confidence) and len(cut_states) - k > 1 else None
                 s_at, left = float(prog[k]), left - k
                 out.s1_steps += k
                 s2_only = s2_only or gained < self.progress_gain or out.repairs >= self.max_repairs
@@ -529,93 +532,9 @@ class DualPlanner:
         out.returned, out.correctness = system, corr
         out.solved_by = system if ok else "none"
         s1_ro, s2_ro = (chosen, other) if system == "S1" else (other, chosen)
-        stats = {"dual": out.as_dict(), "s1": dict(s1_ro.stats) if s1_ro is not None else {},
+        stats = {"s1": dict(s1_ro.stats) if s1_ro is not None else {},
                  "s2": dict(s2_ro.stats) if s2_ro is not None else {}}
         ro = replace(chosen, source=system, wall_time_s=out.runtime_ms / 1e3, stats=stats,
-                     confidence=(out.s1_confidence if system == "S1" else 1.0))
+                     confidence=(out.s1_confidence if system == "S1" else 1.0), outcome=out)
         self.last_outcome = out
         return ro, out
-
-
-# ---------------------------------------------------------------- configurations
-def make_configuration(name: str, cfg: dict | None = None, model_paths: dict[str, Any] | None = None,
-                       nn_teacher: str = "cbf") -> Any:
-    """A Table-1 planner by name: NN, CBF, MPC, DMP-CBF, DMP-MPC, DMP-Warm (append
-    ``-Gate`` to a DMP name for the plain S1→S2 gate).
-
-    ``model_paths`` maps teacher ('cbf' / 'mpc') to the family's S1 checkpoint;
-    each DMP arm's S1 is taught by its own S2 (paper §Training Protocol), and NN
-    is the ``nn_teacher``-taught policy.  MC parameters come from ``cfg['dual']``
-    (DualSettings fields)."""
-    from ..solve import _settings, make_planner
-
-    cfg = cfg or {}
-    paths = {str(k).lower(): v for k, v in (model_paths or {}).items()}
-
-    def model(teacher: str) -> Any:
-        if not paths.get(teacher):
-            raise ValueError(f"planner {name} needs an S1 checkpoint taught by {teacher.upper()} "
-                             f"(model_paths['{teacher}']); got keys {sorted(paths)}")
-        return paths[teacher]
-
-    if name in ("CBF", "MPC"):
-        return make_planner(name, cfg)
-    if name == "NN":
-        return make_planner("NN", cfg, model(nn_teacher))
-    base, mode = (name[: -len(GATE_SUFFIX)], "gate") if name.endswith(GATE_SUFFIX) else (name, "mc")
-    arms = {"DMP-CBF": ("cbf", "CBF", False), "DMP-MPC": ("mpc", "MPC", False), "DMP-Warm": ("mpc", "MPC", True)}
-    if base not in arms:
-        raise ValueError(f"unknown configuration {name!r}; expected one of {', '.join(CONFIGURATIONS)} "
-                         f"(DMP names may end in {GATE_SUFFIX})")
-    teacher, s2name, warm = arms[base]
-    ds = _settings(DualSettings, cfg.get("dual"), "dual")
-    s1 = make_planner("NN", cfg, model(teacher))
-    s2 = make_planner(s2name, cfg)
-    return DualPlanner(s1, s2, mode=mode, warm=warm, name=name, **asdict(ds))
-
-
-# ---------------------------------------------------------------- result rows
-def dual_result_row(sc: Scenario, rollout: Rollout, outcome: DualOutcome | None = None,
-                    planner_name: str | None = None) -> dict:
-    """The result row of DESIGN §7 for any planner's rollout.
-
-    With a DualOutcome (given, or stored by DualPlanner in ``rollout.stats``):
-    escalated = S2 was called, s1_ms / s2_ms the two stages, runtime_ms = their
-    sum, confidence = the S1 proposal's confidence (what the MC judged; S2 is 1
-    by definition), and the MC's note (why S2 was skipped, which proposal was
-    returned) appended to the error column.  success / solved_by / correctness
-    are re-verified from the returned states by ``solve.result_row``.  Without
-    an outcome this is ``solve.result_row``.
-    """
-    from ..solve import result_row
-
-    outcome = outcome if outcome is not None else DualOutcome.from_rollout(rollout)
-    name = planner_name or (outcome.planner if outcome else getattr(rollout, "solver", "planner"))
-    if outcome is None:
-        return result_row(sc, rollout, name)
-    row = result_row(sc, rollout, name, {
-        "escalated": bool(outcome.escalated), "s1_ms": float(outcome.s1_ms), "s2_ms": float(outcome.s2_ms),
-        "runtime_ms": float(outcome.runtime_ms), "confidence": float(outcome.s1_confidence),
-    })
-    if outcome.note:
-        row["error"] = "; ".join(v for v in (row["error"], outcome.note) if v)
-    return row
-
-
-def solve_configuration_batch(planner: Any, scenarios: list[Scenario], budget_s: float,
-                              label: str | None = None, log=None) -> tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]:
-    """``solve.solve_batch`` for any Table-1 configuration: dual rows for DualPlanners.
-
-    A dual instance whose rollout carries no outcome (the batch layer's hard
-    timeout fired outside both systems) gets s1_ms = s2_ms = NaN rather than a
-    made-up split."""
-    from ..solve import result_row, solve_batch
-
-    is_dual = isinstance(planner, DualPlanner)
-
-    def row(sc: Scenario, ro: Rollout, name: str) -> dict:
-        if is_dual and DualOutcome.from_rollout(ro) is None:
-            return result_row(sc, ro, name, {"s1_ms": math.nan, "s2_ms": math.nan, "confidence": math.nan})
-        return dual_result_row(sc, ro, None, name)
-
-    return solve_batch(planner, scenarios, budget_s, label, log, row=row)

@@ -22,10 +22,9 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from .atomic import write_text  # noqa: E402
-from .figures import planner_color, save_figure  # noqa: E402
+from .figures import planner_styles, save_figure  # noqa: E402
 from .tables import (bootstrap_ci, load_results, macro_bootstrap_ci, macro_point, point,  # noqa: E402
-                     wilson_interval)
+                     wilson_interval, write_text)
 
 MACRO = "Macro"
 CHART_COLUMNS = ("planner", "family", "n", "success_pct", "success_pct_lo", "success_pct_hi",
@@ -61,15 +60,18 @@ def plot_charts(df: pd.DataFrame, out: str | Path) -> list[Path]:
     planners = list(dict.fromkeys(df["planner"]))
     groups = list(dict.fromkeys(df["family"]))
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
-    width = 0.8
+    width = 0.84
     off = (np.arange(len(planners)) - (len(planners) - 1) / 2) * width / max(len(planners), 1)
+    styles = planner_styles(planners)
     for ax, (key, ylabel) in zip(axes, (("success_pct", "success (%)"), ("rt_mean_ms", "mean runtime (ms)"))):
         for k, pl in enumerate(planners):
             d = df[df["planner"] == pl].set_index("family").loc[groups]
             x = np.arange(len(groups)) + off[k]
             v, lo, hi = d[key].to_numpy(float), d[f"{key}_lo"].to_numpy(float), d[f"{key}_hi"].to_numpy(float)
             err = np.vstack([np.where(np.isfinite(lo), v - lo, 0), np.where(np.isfinite(hi), hi - v, 0)])
-            ax.errorbar(x, v, yerr=err, fmt="o", ms=4, capsize=2, lw=1.0, color=planner_color(pl, k), label=pl)
+            color, filled = styles[pl]
+            ax.errorbar(x, v, yerr=err, fmt="o", ms=4, capsize=1.5 if len(planners) > 8 else 2, lw=1.0, color=color,
+                        mfc=color if filled else "white", mew=1.0, label=pl)
         for i in range(1, len(groups)):
             ax.axvline(i - 0.5, color="0.85", lw=0.6, zorder=0)
         if MACRO in groups:
@@ -88,9 +90,12 @@ def plot_charts(df: pd.DataFrame, out: str | Path) -> list[Path]:
     axes[1].set_xlabel("family (Table 3) and macro-average over the families (Table 2); n: eval instances",
                        fontsize=9)
     axes[0].set_title("Success and mean planning runtime per configuration, 95 % CIs", fontsize=9)
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=min(len(planners), 6), fontsize=8,
-               frameon=False)
-    fig.subplots_adjust(left=0.1, right=0.98, top=0.94, bottom=0.17, hspace=0.12)
+    ncol = min(len(planners), 6)
+    rows = -(-len(planners) // ncol)
+    fig.set_size_inches(7.0, 5.3 + 0.2 * rows)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.94, bottom=(0.62 + 0.2 * rows) / (5.3 + 0.2 * rows) + 0.05,
+                        hspace=0.12)
     paths = save_figure(fig, out, pdf=True)
     plt.close(fig)
     return paths
@@ -102,4 +107,6 @@ def build_charts(results_dir: str | Path, out: str | Path, families: Sequence[st
     planners = list(dict.fromkeys(planners))
     df = chart_frame(load_results(results_dir, families, planners), planners)
     paths = plot_charts(df, out)
-    return paths + [write_text(Path(out).with_suffix(".csv"), df.to_csv(index=False))]
+    csv = Path(out).with_suffix(".csv")
+    write_text(csv, df.to_csv(index=False))
+    return paths + [csv]

@@ -25,8 +25,7 @@ from typing import Iterable, Sequence
 
 import pandas as pd
 
-from .atomic import write_table
-from .tables import _md_table, _tex_escape, _tex_table
+from .tables import _md_table, _tex_escape, _tex_table, _write
 
 LIBRARIES = ("dualmp", "numpy", "pandas", "pyarrow", "torch", "casadi", "qpsolvers", "piqp", "matplotlib",
              "snakemake")
@@ -217,7 +216,8 @@ def write_compute(stages: pd.DataFrame, fams: pd.DataFrame, mach: dict, libs: di
            + "\n\nWall time per job, mean (min–max). " + note.split(". ", 1)[1] + f"\n\nMachine: {mline}.\n")
     ftex = _tex_table("Approximate S1 training and DAgger collection time per family (wall time per job, "
                       f"mean (min–max)). Machine: {mline}.", fhead, [(None, [[_tex_escape(c) for c in r] for r in frows])])
-    return write_table(out_dir, "compute", md, stages, tex) + write_table(out_dir, "compute_families", fmd, fams, ftex)
+    out_dir = Path(out_dir)
+    return _write(out_dir, "compute", md, stages, tex) + _write(out_dir, "compute_families", fmd, fams, ftex)
 
 
 def build_compute(bench_dir: str | Path, out_dir: str | Path, cfg: dict, planners: Sequence[str]) -> list[Path]:

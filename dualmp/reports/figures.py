@@ -37,8 +37,27 @@ SHOW_SIZE_IN = (7.0, 5.0)  # `dualmp show`: workspace square on the left, legend
 SHOW_DPI = 150
 
 
+EXTRA_COLORS = ("#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#393b79", "#637939", "#8c6d31",
+                "#843c39", "#7b4173", "#3182bd", "#e6550d")
+
+
 def planner_color(name: str, k: int = 0) -> str:
-    return PLANNER_COLORS.get(name, plt.cm.tab10.colors[k % 10])
+    return PLANNER_COLORS.get(name, EXTRA_COLORS[k % len(EXTRA_COLORS)])
+
+
+def planner_styles(names: Sequence[str]) -> dict[str, tuple[str, bool]]:
+    """name → (colour, filled marker): a ``-paper`` configuration takes the colour of
+    the one it mirrors with an open marker, so the paper profile sits visibly beside
+    ours; other names without a colour of their own take the extra palette in order."""
+    out, extra = {}, 0
+    for n in names:
+        base = n.removesuffix("-paper")
+        if base in PLANNER_COLORS:
+            out[n] = (PLANNER_COLORS[base], n == base)
+        else:
+            out[n] = (EXTRA_COLORS[extra % len(EXTRA_COLORS)], True)
+            extra += 1
+    return out
 
 
 def save_figure(fig, out: str | Path, dpi: int = SHOW_DPI, pdf: bool = False) -> list[Path]:

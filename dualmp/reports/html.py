@@ -12,7 +12,7 @@ import html
 import re
 from pathlib import Path
 
-from .atomic import write_text
+from .tables import write_text
 
 STYLE = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; font-size: 13px; margin: 1em; color: #222; }
@@ -100,4 +100,5 @@ def md_file_to_html(md_path: str | Path, out: str | Path) -> Path:
     md_path = Path(md_path)
     if not md_path.is_file():
         raise FileNotFoundError(f"table file {md_path} does not exist")
-    return write_text(out, md_to_html(md_path.read_text(), md_path.stem))
+    write_text(Path(out), md_to_html(md_path.read_text(), md_path.stem))
+    return Path(out)

@@ -19,10 +19,9 @@ from typing import Mapping
 
 import pandas as pd
 
-from .atomic import write_table
-from .tables import _md_table, _tex_escape, _tex_table
+from .tables import _md_table, _tex_escape, _tex_table, _write
 
-# typed from the paper (DualMP.txt, appendix Tables appendix_s1 / appendix_experiment_settings)
+# typed from the paper (Dual Process Motion Planning, appendix tables appendix_s1 / appendix_experiment_settings)
 PAPER_S1 = {
     "conv": "d_ctx→64→128→128", "kernel": "3", "pool": "adaptive average pooling", "sit_dyn": "128 / 128",
     "goal": "64", "head": "320→256→256→2", "hidden": "256", "conv_last": "128", "dropout": "0.05",
@@ -135,7 +134,7 @@ def _write_rows(rows: list[tuple[str, str, str]], stem: str, title: str, caption
     md = f"# {title}\n\n" + _md_table(header, [list(r) for r in rows]) + f"\n\n{caption}\n"
     tex = _tex_table(f"{title}. {caption}", header, [(None, [[_tex_escape(c) for c in r] for r in rows])])
     df = pd.DataFrame(rows, columns=["description", "ours", "paper"])
-    return write_table(out_dir, stem, md, df, tex)
+    return _write(Path(out_dir), stem, md, df, tex)
 
 
 def build_hyper(cfg: Mapping, base_ckpt: str | Path, out_dir: str | Path, dagger_ckpt: str | Path | None = None,

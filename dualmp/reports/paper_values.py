@@ -1,6 +1,6 @@
 """Published numbers of the paper that figures draw as reference markers.
 
-Typed from the paper (DualMP.txt, Table 4 "Continual learning on the held-out
+Typed from the paper (Dual Process Motion Planning, Table 4 "Continual learning on the held-out
 probe set"), NOT computed here.  Stages Base, B0…B4 (blocks of 100 eval
 instances); success in %, ΔQ = change of mean S1 quality from Base to B4.
 """

@@ -15,8 +15,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from .atomic import write_table
-from .tables import (CI_NOTE, Cell, _md_table, _tex_escape, _tex_table, bootstrap_ci, load_results,
+from .tables import (CI_NOTE, Cell, _md_table, _tex_escape, _tex_table, _write, bootstrap_ci, load_results,
                      macro_bootstrap_ci, macro_point, point)
 
 COMPONENTS = (("eta_path", "η_path"), ("eta_smooth", "η_smooth"), ("eta_clear", "η_clear"), ("quality", "Q"))
@@ -70,7 +69,7 @@ def write_qcomponents(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
             "per rollout, so the mean Q is not the geometric mean of the mean terms. " + CI_NOTE)
     md = ("# Quality components per planner and family\n\n" + _md_table(header, md_rows) + "\n\n" + note + "\n")
     tex = _tex_table("Mean quality components of successful rollouts (95 % CI in brackets).", header, tex_blocks)
-    return write_table(out_dir, "qcomponents", md, df, tex)
+    return _write(Path(out_dir), "qcomponents", md, df, tex)
 
 
 def build_qcomponents(results_dir: str | Path, out_dir: str | Path, families: Sequence[str],

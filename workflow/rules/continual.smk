@@ -106,6 +106,7 @@ rule table4:
         expand("data/continual/{family}/{teacher}/probe.parquet", family=FAMILIES, teacher=TEACHERS),
     output:
         expand("reports/tables/table4.{ext}", ext=["md", "csv", "tex"]),
+        "reports/tables/table4_teachers.csv",
         report("reports/figures/continual_success.png", caption="../report/continual_success.rst",
                category="2 Continual learning",
                labels={"paper label": "fig:continual_learning_succ", "artefact": "continual_success"}),

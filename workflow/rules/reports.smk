@@ -163,7 +163,11 @@ rule compute_table:
         "--out reports/tables > {log} 2>&1"
 
 
-TABLES = ["table2", "table3"] + (["table5"] if {"DMP-MPC", "DMP-Warm"} <= set(PLANNERS) else [])
+# Tables 1-3 always; Table 5 when a warm-starting configuration's cold twin is
+# evaluated too; the ablation when the config names its ladder.
+TABLES = ["table1", "table2", "table3"]
+TABLES += ["table5"] if any(cold_partner(c, REGISTRY) for c in REGISTRY.values()) else []
+TABLES += ["ablation"] if config.get("ablation") else []
 
 
 rule tables:
@@ -172,30 +176,36 @@ rule tables:
     output:
         expand("reports/tables/{table}.{ext}", table=TABLES, ext=["md", "csv", "tex"]),
         "reports/tables/comparison.md",
+        "reports/tables/table2_versus_s2.csv",
+        "reports/tables/configurations.json",
     params:
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),
+        registry=canon({n: c.settings() | {"label": c.label, "compare": c.compare} for n, c in REGISTRY.items()}),
+        ablation=config.get("ablation", []),
     log:
         "logs/reports/tables.log",
     shell:
-        "dualmp tables --results-dir data/results --families {params.families} "
-        "--planners {params.planners} --out reports/tables > {log} 2>&1"
+        "dualmp tables --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "--out reports/tables > {log} 2>&1"
 
 
 # The tables in the HTML report: category, paper label of each.
 HTML_TABLES = {
+    "table1": ("1 Main results", "tab:planner_configs"),
     "table2": ("1 Main results", "tab:main_results"),
     "table3": ("1 Main results", "tab:per_family"),
     "comparison": ("1 Main results", "Tables 2, 3, 5 beside the paper"),
     "qcomponents": ("1 Main results", "Q components (docs/results.md)"),
     "table5": ("1 Main results", "tab:warmstart"),
+    "ablation": ("1 Main results", "ablation ladder (ours)"),
     "table4": ("2 Continual learning", "tab:cl"),
     "compute": ("3 Appendix", "tab:appendix_compute"),
     "compute_families": ("3 Appendix", "tab:appendix_compute (per family)"),
     "hyper_s1": ("3 Appendix", "tab:appendix_s1"),
     "hyper_settings": ("3 Appendix", "tab:appendix_experiment_settings"),
 }
-HTML_TABLES = {t: v for t, v in HTML_TABLES.items() if t in TABLES or not t.startswith("table") or t == "table4"}
+HTML_TABLES = {t: v for t, v in HTML_TABLES.items()
+               if t in TABLES or t not in ("table1", "table2", "table3", "table5", "ablation")}
 
 for _table, (_cat, _label) in HTML_TABLES.items():
 
