@@ -84,6 +84,8 @@ def settings_rows(cfg: Mapping, base: Mapping, dagger: Mapping | None, continual
     n_eval, blocks = int(sp["eval"]["count"]), int(cl["blocks"])
     s1p = cfg["s1"].get("planner") or {}
     rounds = int(dg.get("rounds", 0))
+    # S1 / MC run-time rows give the defaults; a registry entry may override them (Table 1,
+    # configurations.json hold each configuration's resolved settings)
     return [
         ("Optimizer of the S1 policy", "AdamW", PAPER_SETTINGS["optimizer"]),
         ("Learning rate and weight decay", f"{lr} / {_g(base['weight_decay'])}", PAPER_SETTINGS["lr_wd"]),
@@ -108,7 +110,7 @@ def settings_rows(cfg: Mapping, base: Mapping, dagger: Mapping | None, continual
          PAPER_SETTINGS["grid"]),
         ("Differentiable rollout horizon and frequency",
          f"{base['rollout_horizon']} steps / every {base['rollout_every']} batches", PAPER_SETTINGS["rollout"]),
-        ("Safety filter: at run time / in the differentiable rollout",
+        ("Safety filter: at run time (s1.planner default) / in the differentiable rollout",
          f"one-step filter ({'with' if s1p.get('escape', True) else 'without'} our escape tier) / none (policy)",
          PAPER_SETTINGS["filter"]),
         ("Replay fraction of bootstrap demonstrations", f"DAgger {_g(dg.get('replay', 0.6))}, continual "
@@ -122,8 +124,8 @@ def settings_rows(cfg: Mapping, base: Mapping, dagger: Mapping | None, continual
          f"{sp['train']['count']} / {sp['eval']['count']} / {sp['probe']['count']}", "100 / 500 / 500"),
         ("(ours) DAgger rounds on the train split before evaluation",
          f"{rounds}" + (f" ({dg.get('epochs')} epochs each)" if rounds else ""), "0"),
-        ("(ours) S1 terminal capture radius", f"{_g(float(s1p.get('capture_radius', 0.0)))} m", "0 (none)"),
-        ("(ours) MC acceptance threshold and hand-over", f"{_g(cfg['dual'].get('threshold', 1.0))} / "
+        ("(ours) S1 terminal capture radius (s1.planner default)", f"{_g(float(s1p.get('capture_radius', 0.0)))} m", "0 (none)"),
+        ("(ours) MC acceptance threshold and hand-over (dual defaults)", f"{_g(cfg['dual'].get('threshold', 1.0))} / "
          f"{cfg['dual'].get('handover', 'restart')}", "— / restart"),
         ("(ours) MPC solver", str((cfg["s2"].get("mpc") or {}).get("solver", "fatrop")), "—"),
     ]
