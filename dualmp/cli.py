@@ -364,11 +364,26 @@ def cmd_quality_figure(a: argparse.Namespace) -> None:
     _log(f"wrote {', '.join(str(p) for p in quality_figure(sc, runs, a.out, note))}")
 
 
+def _registry_planners(a: argparse.Namespace) -> list[str]:
+    """The registry's configurations in its order (the tables' row order), or the named subset."""
+    from .configurations import registry
+
+    try:
+        reg = registry(cfgmod.load(a.config))
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    unknown = sorted(set(a.planners or ()) - set(reg))
+    if unknown:
+        raise CLIError(f"not in the configuration registry: {', '.join(unknown)}")
+    return [n for n in reg if not a.planners or n in set(a.planners)]
+
+
 def cmd_charts(a: argparse.Namespace) -> None:
     from .reports.charts import build_charts
 
+    planners = _registry_planners(a)
     try:
-        paths = build_charts(a.results_dir, a.out, a.families, a.planners)
+        paths = build_charts(a.results_dir, a.out, a.families, planners)
     except (FileNotFoundError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     _log(f"wrote {', '.join(str(p) for p in paths)}")
@@ -377,8 +392,9 @@ def cmd_charts(a: argparse.Namespace) -> None:
 def cmd_qcomponents(a: argparse.Namespace) -> None:
     from .reports.qcomponents import build_qcomponents
 
+    planners = _registry_planners(a)
     try:
-        paths = build_qcomponents(a.results_dir, a.out, a.families, a.planners)
+        paths = build_qcomponents(a.results_dir, a.out, a.families, planners)
     except (FileNotFoundError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     _log(f"wrote {', '.join(str(p) for p in paths)}")
@@ -587,8 +603,9 @@ def build_parser() -> argparse.ArgumentParser:
                             ("qcomponents", cmd_qcomponents, "mean eta_path, eta_smooth, eta_clear and Q with CIs")):
         s = sub.add_parser(name, help=hlp)
         s.add_argument("--results-dir", default="data/results")
+        s.add_argument("--config", nargs="+", required=True, help="config file(s): the configuration registry")
         s.add_argument("--families", nargs="+", required=True)
-        s.add_argument("--planners", nargs="+", required=True)
+        s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
         s.add_argument("--out", required=True, help="charts: the PNG; qcomponents: the table directory")
         s.set_defaults(func=func)
 

@@ -162,7 +162,8 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     # the HTML report of the finished run holds every table and figure with its caption
     _snake(tmp_path, "--report", "report.html", *cfgs)
     page = (tmp_path / "report.html").read_text()
-    for name in ("table2.html", "table3.html", "table4.html", "table5.html", "comparison.html", "qcomponents.html",
+    for name in ("table1.html", "ablation.html", "table2.html", "table3.html", "table4.html", "table5.html",
+                 "comparison.html", "qcomponents.html",
                  "compute.html", "compute_families.html", "hyper_s1.html", "hyper_settings.html",
                  "success_runtime.png", "continual_success.png", "continual_quality.png", "families.png",
                  "LS.png", "BT.png", "quality_visuals_BT_6.png"):
@@ -198,6 +199,7 @@ def _check_report_artefacts(tmp_path, cfg, planners, fams):
     ch = pd.read_csv(r / "figures/success_runtime.csv").set_index(["planner", "family"])
     t3 = pd.read_csv(r / "tables/table3.csv").set_index(["planner", "family"])
     assert len(ch) == len(planners) * (len(fams) + 1)
+    assert list(dict.fromkeys(ch.index.get_level_values("planner"))) == planners  # Table 2's row order
     for key in ("success_pct", "success_pct_lo", "rt_mean_ms", "rt_mean_ms_hi"):
         for pl in planners:
             for f in fams:
@@ -228,7 +230,8 @@ def _check_report_artefacts(tmp_path, cfg, planners, fams):
     st = pd.read_csv(r / "tables/hyper_settings.csv", keep_default_na=False).set_index("description")
     assert st.loc["Baseline training epochs", "ours"] == str(cfg["s1"]["train"]["epochs"])
     # every table as an HTML page for the report
-    for t in ("table2", "table3", "table4", "table5", "comparison", "qcomponents", "compute", "compute_families",
+    for t in ("table1", "table2", "table3", "table4", "table5", "ablation", "comparison", "qcomponents", "compute",
+              "compute_families",
               "hyper_s1", "hyper_settings"):
         page = (r / f"html/{t}.html").read_text()
         assert page.count("<table>") >= 1 and "<td>" in page, t

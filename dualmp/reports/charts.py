@@ -90,7 +90,8 @@ def plot_charts(df: pd.DataFrame, out: str | Path) -> list[Path]:
     axes[1].set_xlabel("family (Table 3) and macro-average over the families (Table 2); n: eval instances",
                        fontsize=9)
     axes[0].set_title("Success and mean planning runtime per configuration, 95 % CIs", fontsize=9)
-    ncol = min(len(planners), 6)
+    longest = max(len(p) for p in planners)
+    ncol = max(1, min(len(planners), 6, int(6.6 / (0.45 + 0.065 * longest))))  # entries fit in 7 in
     rows = -(-len(planners) // ncol)
     fig.set_size_inches(7.0, 5.3 + 0.2 * rows)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=ncol, fontsize=8, frameon=False)

@@ -37,8 +37,9 @@ SHOW_SIZE_IN = (7.0, 5.0)  # `dualmp show`: workspace square on the left, legend
 SHOW_DPI = 150
 
 
-EXTRA_COLORS = ("#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#393b79", "#637939", "#8c6d31",
-                "#843c39", "#7b4173", "#3182bd", "#e6550d")
+# tab20b's darker shades: none of them is a colour of PLANNER_COLORS
+EXTRA_COLORS = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#5254a3", "#8ca252", "#bd9e39",
+                "#ad494a", "#a55194", "#6b6ecf", "#b5cf6b")
 
 
 def planner_color(name: str, k: int = 0) -> str:

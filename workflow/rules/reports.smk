@@ -103,11 +103,11 @@ rule charts:
         csv="reports/figures/success_runtime.csv",
     params:
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),
+        planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
     log:
         "logs/reports/charts.log",
     shell:
-        "dualmp charts --results-dir data/results --families {params.families} --planners {params.planners} "
+        "dualmp charts --results-dir data/results --families {params.families} --config {CONFIGFILES} "
         "--out {output.png} > {log} 2>&1"
 
 
@@ -118,11 +118,11 @@ rule qcomponents:
         expand("reports/tables/qcomponents.{ext}", ext=["md", "csv", "tex"]),
     params:
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),
+        planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
     log:
         "logs/reports/qcomponents.log",
     shell:
-        "dualmp qcomponents --results-dir data/results --families {params.families} --planners {params.planners} "
+        "dualmp qcomponents --results-dir data/results --families {params.families} --config {CONFIGFILES} "
         "--out reports/tables > {log} 2>&1"
 
 
