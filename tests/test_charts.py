@@ -31,3 +31,24 @@ def test_chart_numbers_equal_tables_2_and_3(tmp_path):
                     assert ch.loc[(pl, fam), c] == pytest.approx(t3.loc[(pl, fam), c], nan_ok=True), (pl, fam, c)
                 assert ch.loc[(pl, "Macro"), c] == pytest.approx(t2.loc[pl, c], nan_ok=True), (pl, c)
     assert ch.loc[("CBF", "A"), "success_pct"] == 80.0 and ch.loc[("MPC", "Macro"), "rt_mean_ms"] == 2225.0
+
+
+def test_cli_takes_the_registry_order_and_names_an_unknown_configuration(tmp_path, root, capsys):
+    import yaml
+
+    from dualmp import config as cfgmod
+    from dualmp.cli import main
+
+    write_results(tmp_path / "r", two_by_two())
+    names = cfgmod.load(root / "config/config.yaml")["configurations"]
+    over = tmp_path / "only.yaml"  # a registry of MPC and CBF, in the base config's order
+    over.write_text(yaml.safe_dump({"configurations": {k: None for k in names if k not in ("CBF", "MPC")},
+                                    "ablation": ["CBF", "MPC"]}))
+    args = ["charts", "--results-dir", str(tmp_path / "r"), "--config", str(root / "config/config.yaml"), str(over),
+            "--families", "A", "B", "--out", str(tmp_path / "c.png")]
+    assert main(args) == 0
+    order = list(dict.fromkeys(pd.read_csv(tmp_path / "c.csv")["planner"]))
+    assert order == [n for n in names if n in ("CBF", "MPC")]
+    assert main(args + ["--planners", "NOPE"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "dualmp charts: error: not in the configuration registry: NOPE"
