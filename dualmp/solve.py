@@ -122,9 +122,12 @@ def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str 
 
     ``config_hash`` ties every row to the registry entry that built the planner
     (``configurations.Configuration.settings_hash``)."""
+    from .progress import Progress
+
     label = label or getattr(planner, "name", "planner")
     dual = callable(getattr(planner, "plan_with_outcome", None))
     rows, trajs, rollouts = [], [], []
+    progress = Progress(len(scenarios), f"solve {label}")
     for sc in scenarios:
         ro = solve_one(planner, sc, budget_s)
         r = result_row(sc, ro, label, config_hash, dual)
@@ -134,6 +137,7 @@ def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str 
         if log:
             log(f"{sc.instance_id} {label}: success={r['success']} solved_by={r['solved_by']} "
                 f"escalated={r['escalated']} status={r['status']} {r['runtime_ms']:.0f} ms {r['error']}")
+        progress.step(sc.instance_id)
     return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
             pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
 
