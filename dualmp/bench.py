@@ -163,7 +163,8 @@ def run_s1(args, cfg: dict, log=print) -> None:
     rows = []
     for fam in fams:
         scs = read_instances(Path(args.instances_dir) / fam / f"{split}.parquet")[: args.n]
-        for teacher, stage, radius in ((t, st, r) for t in ("cbf", "mpc") for st in stages for r in (radii or [None])):
+        teachers = getattr(args, "teachers", None) or ("cbf", "mpc")
+        for teacher, stage, radius in ((t, st, r) for t in teachers for st in stages for r in (radii or [None])):
             mdir = Path(args.models_dir) / fam / teacher
             train_s = _training_seconds(mdir / f"{stage}_training.csv")
             demos = pd.read_parquet(Path(args.demos_dir) / fam / f"{teacher}.parquet", columns=["instance_id"])

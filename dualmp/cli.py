@@ -597,6 +597,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
     s.add_argument("--split", help="s1: the split (default eval); handover: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
+    s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1: the teachers' models to run (default both)")
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")

@@ -5,6 +5,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# No per-example deadline: timing is measured in benchmarks, and a loaded CI machine
+# must not turn a slow example into a failure.
+settings.register_profile("dualmp", deadline=None)
+settings.load_profile("dualmp")
 
 from dualmp import config as cfgmod
 from dualmp.dynamics import Drift
