@@ -34,6 +34,24 @@ def paper_cfg() -> dict:
     return cfgmod.load(ROOT / "config/config.yaml")
 
 
+@pytest.fixture(scope="session")
+def checkpoint(tmp_path_factory):
+    """An untrained S1 checkpoint (seed 0, wide action scale): it rarely succeeds, so the
+    DMP arms escalate, which is what the tests of the MC and the registry exercise."""
+    import torch
+
+    from dualmp.learning.model import ModelConfig, S1Policy
+    from dualmp.learning.train import make_checkpoint, save_checkpoint
+
+    torch.manual_seed(0)
+    m = S1Policy(ModelConfig())
+    with torch.no_grad():
+        m.du_std.fill_(2.0)
+    p = tmp_path_factory.mktemp("s1") / "base.pt"
+    save_checkpoint(make_checkpoint(m, {}, {}), p)
+    return p
+
+
 def box_scenario(box=(1.8, 1.8, 3.2, 3.2), regime: str = "sink") -> Scenario:
     """Start (5, 5), goal (0, 0), one box between them."""
     return Scenario(bounds=(-10, 10, -10, 10), start=(5, 5), goal=(0, 0),

@@ -6,22 +6,9 @@ import copy
 import inspect
 
 import pytest
-import torch
 
 from dualmp.configurations import (ConfigurationError, cold_partner, make_configuration, registry, s2_partner)
 from dualmp.solve import S1_PLANNER_DEFAULTS
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    from dualmp.learning.model import ModelConfig, S1Policy
-    from dualmp.learning.train import make_checkpoint, save_checkpoint
-
-    torch.manual_seed(0)
-    m = S1Policy(ModelConfig())
-    p = tmp_path_factory.mktemp("s1") / "base.pt"
-    save_checkpoint(make_checkpoint(m, {}, {}), p)
-    return p
 
 
 def test_registry_is_the_config_mapping_in_order(paper_cfg, test_cfg):

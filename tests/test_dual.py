@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-import torch
 
 from dualmp.metrics import correctness, difficulty
 from dualmp.planners.base import Rollout
@@ -235,19 +234,6 @@ def test_invalid_arguments():
 
 
 # ---------------------------------------------------------------- configurations
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    from dualmp.learning.model import ModelConfig, S1Policy
-    from dualmp.learning.train import make_checkpoint, save_checkpoint
-
-    torch.manual_seed(0)
-    m = S1Policy(ModelConfig())
-    with torch.no_grad():
-        m.du_std.fill_(2.0)
-    p = tmp_path_factory.mktemp("s1") / "base.pt"
-    save_checkpoint(make_checkpoint(m, {}, {}), p)
-    return p
-
 
 def test_real_s1_and_cbf_end_to_end(checkpoint):
     """An untrained S1 + the CBF S2 through the batch layer: rows agree with the

@@ -11,7 +11,6 @@ import os
 
 import numpy as np
 import pytest
-import torch
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from dualmp.dynamics import Drift, drift_np
@@ -39,21 +38,6 @@ CORRIDOR = np.array([[1.0, 3.0, 2.5, 8.0], [3.02, 3.0, 4.5, 8.0]])
 def corridor_scenario(drift: Drift | None = None) -> Scenario:
     return Scenario(bounds=(0, 6, 0, 10), start=(2.0, 2.7), goal=(2.76, 9.3), obstacles=CORRIDOR,
                     drift=drift or Drift("sink", a=0.3, b=0.3, shear=0.2), instance_id="corridor")
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    """An untrained S1 (it rarely succeeds, so the DMP arms escalate: what is tested)."""
-    from dualmp.learning.model import ModelConfig, S1Policy
-    from dualmp.learning.train import make_checkpoint, save_checkpoint
-
-    torch.manual_seed(0)
-    m = S1Policy(ModelConfig())
-    with torch.no_grad():
-        m.du_std.fill_(2.0)
-    p = tmp_path_factory.mktemp("s1") / "base.pt"
-    save_checkpoint(make_checkpoint(m, {}, {}), p)
-    return p
 
 
 @pytest.fixture(scope="module")
