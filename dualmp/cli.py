@@ -393,26 +393,26 @@ def _registry_planners(a: argparse.Namespace) -> list[str]:
     return [n for n in reg if not a.planners or n in set(a.planners)]
 
 
-def cmd_charts(a: argparse.Namespace) -> None:
-    from .reports.charts import build_charts
-
+def _registry_report(build, a: argparse.Namespace) -> None:
+    """A report over the registry's result files (charts, Q components): one-line errors."""
     planners = _registry_planners(a)
     try:
-        paths = build_charts(a.results_dir, a.out, a.families, planners)
+        paths = build(a.results_dir, a.out, a.families, planners)
     except (FileNotFoundError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+def cmd_charts(a: argparse.Namespace) -> None:
+    from .reports.charts import build_charts
+
+    _registry_report(build_charts, a)
 
 
 def cmd_qcomponents(a: argparse.Namespace) -> None:
     from .reports.qcomponents import build_qcomponents
 
-    planners = _registry_planners(a)
-    try:
-        paths = build_qcomponents(a.results_dir, a.out, a.families, planners)
-    except (FileNotFoundError, ValueError) as exc:
-        raise CLIError(str(exc)) from None
-    _log(f"wrote {', '.join(str(p) for p in paths)}")
+    _registry_report(build_qcomponents, a)
 
 
 def cmd_compute(a: argparse.Namespace) -> None:
