@@ -1,6 +1,6 @@
 # dualmp: the whole benchmark as one DAG (DESIGN §1).  Thin on purpose: the
 # stages live in workflow/rules/*.smk and every rule calls the `dualmp` CLI.
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("9.0")
 
@@ -8,9 +8,9 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml")
-
-
+# typed --config overrides, the strict schema check, the run's config file
+include: "workflow/rules/config.smk"
+include: "workflow/rules/resources.smk"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"

@@ -1,12 +1,15 @@
 # Tiny overlay on config/config.yaml for tests and CI:
 #   snakemake -j2 all --configfile config/test.yaml
 #   dualmp instances ... --config config/config.yaml config/test.yaml
+# One job per (family, teacher) and per (family, planner): with 3 instances a
+# shard saves nothing and each job costs a process start (the sharded gather
+# is tested with shards: 2 in tests/test_workflow.py).
 splits:
   train: {count: 3, seed: 7}
   eval: {count: 3, seed: 8}
   probe: {count: 2, seed: 700}
 s2:
-  bootstrap_shards: 2
+  bootstrap_shards: 1
   mpc:
     solver: fatrop
     jit: false   # no 30 s gcc compile of the NLP on a fresh CI machine
@@ -19,4 +22,4 @@ continual:
   blocks: 2
   epochs: 1
 evaluate:
-  shards: 2
+  shards: 1

@@ -6,8 +6,13 @@ import sys
 import time
 from pathlib import Path
 
+from . import __version__
 from . import config as cfgmod
-from .scenario import InstanceFileError
+from .io import CorruptFileError
+
+# Heavy libraries (pandas, torch, CasADi, matplotlib) are imported inside the
+# subcommands that need them: each Snakemake job is one CLI call, so start-up
+# time is paid once per job.
 
 
 PLANNER_CHOICES = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm", "DMP-CBF-Gate", "DMP-MPC-Gate", "DMP-Warm-Gate"]
@@ -69,20 +74,17 @@ def _load_scenarios(path: str, index: int | None, shard_spec: str | None):
 
 def _write_parquet(df, path: str) -> None:
     """Write atomically: a killed job leaves no half-written file behind."""
-    import os
+    from .io import write_parquet
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    df.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
-    os.replace(tmp, path)
+    write_parquet(df, path)
 
 
 def cmd_solve(a: argparse.Namespace) -> None:
-    from .planners.dual import make_configuration, solve_configuration_batch
-    from .torch_setup import single_thread
+    from .torch_setup import set_threads
 
-    single_thread()
+    set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
+    from .planners.dual import make_configuration, solve_configuration_batch
+
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
     scenarios = _load_scenarios(a.instances, a.index, a.shard)
@@ -162,11 +164,12 @@ def cmd_train(a: argparse.Namespace) -> None:
     import pandas as pd
 
     from .learning.demos import DEMO_COLUMNS
+    from .torch_setup import set_threads
+
+    set_threads(a.threads)
     from .learning.train import save_checkpoint, train_model
     from .scenario import read_instances, read_table
-    from .torch_setup import single_thread
 
-    single_thread()
     cfg = cfgmod.load(a.config)
     demos = read_table(a.demos, DEMO_COLUMNS, "demonstration")
     if demos.empty:
@@ -216,11 +219,12 @@ def _dagger_section(cfg: dict, name: str) -> dict:
 
 def cmd_dagger(a: argparse.Namespace) -> None:
     """S1 on every instance; S2 relabels on the rejected ones (learning/dagger.py)."""
+    from .torch_setup import set_threads
+
+    set_threads(a.threads)
     from .learning.dagger import DaggerSettings, collect
     from .solve import make_planner
-    from .torch_setup import single_thread
 
-    single_thread()
     cfg = cfgmod.load(a.config)
     timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
     scenarios = _load_scenarios(a.instances, None, a.shard)
@@ -291,7 +295,7 @@ def cmd_table4(a: argparse.Namespace) -> None:
 def cmd_bench(a: argparse.Namespace) -> None:
     from .torch_setup import single_thread
 
-    single_thread()
+    single_thread()  # benchmarks: one thread, timings comparable across runs
     cfg = cfgmod.load(a.config)
     a.out = a.out or f"reports/bench/{a.what}.md"
     if a.what == "s2":
@@ -314,25 +318,30 @@ TEACHER_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}
 BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
 
 
+CONFIG_HELP = "config file(s) (YAML or JSON), later ones overlay earlier ones"
+THREADS_HELP = "torch and BLAS threads (default: $OMP_NUM_THREADS, which Snakemake sets to the job's threads, else 1)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dualmp", description=__doc__)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("instances", help="generate one (family, split) instance set as Parquet")
-    s.add_argument("--family", required=True)
-    s.add_argument("--split", required=True)
-    s.add_argument("--config", nargs="+", required=True, help="config file(s), later ones overlay earlier")
-    s.add_argument("--out", required=True)
+    s.add_argument("--family", required=True, help="benchmark family: LS, DC, SW, MB, LSM or BT")
+    s.add_argument("--split", required=True, help="train, eval or probe (its count and seed come from the config)")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
+    s.add_argument("--out", required=True, help="instance set Parquet to write")
     s.set_defaults(func=cmd_instances)
 
     s = sub.add_parser("show", help="draw one instance (workspace, obstacles, drift, reference route)")
-    s.add_argument("--instances", required=True)
-    s.add_argument("--index", type=int, default=0)
-    s.add_argument("--out", required=True)
+    s.add_argument("--instances", required=True, help="instance set Parquet")
+    s.add_argument("--index", type=int, default=0, help="row of the instance to draw (default 0)")
+    s.add_argument("--out", required=True, help="picture to write (.png or .pdf)")
     s.set_defaults(func=cmd_show)
 
     s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
-    s.add_argument("--instances", required=True)
+    s.add_argument("--instances", required=True, help="instance set Parquet")
     s.add_argument("--planner", required=True, choices=PLANNER_CHOICES,
                    help="a Table-1 configuration (a -Gate suffix runs a DMP arm as the plain S1-then-S2 gate)")
     s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
@@ -340,78 +349,81 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
     s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.add_argument("--out", required=True, help="results Parquet")
     s.add_argument("--trajectories", help="trajectories Parquet")
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("gather", help="join evaluation shards into one file per (family, planner)")
     s.add_argument("--instances", required=True, help="the instance file the shards cover")
-    s.add_argument("--results", nargs="+", required=True)
-    s.add_argument("--out", required=True)
-    s.add_argument("--trajectories", nargs="+")
-    s.add_argument("--trajectories-out")
+    s.add_argument("--results", nargs="+", required=True, help="result shards (dualmp solve --out)")
+    s.add_argument("--out", required=True, help="gathered results Parquet, in instance order")
+    s.add_argument("--trajectories", nargs="+", help="trajectory shards (dualmp solve --trajectories)")
+    s.add_argument("--trajectories-out", help="gathered trajectories Parquet")
     s.set_defaults(func=cmd_gather)
 
     s = sub.add_parser("tables", help="Tables 2, 3, 5 (Markdown, CSV, LaTeX) and the comparison with the paper")
-    s.add_argument("--results-dir", default="data/results")
-    s.add_argument("--families", nargs="+", required=True)
-    s.add_argument("--planners", nargs="+", required=True)
-    s.add_argument("--out", default="reports/tables")
+    s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+    s.add_argument("--families", nargs="+", required=True, help="families to tabulate, in order")
+    s.add_argument("--planners", nargs="+", required=True, help="configurations to tabulate, in row order")
+    s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_tables)
 
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
-    s.add_argument("--family", required=True)
-    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"])
-    s.add_argument("--results", nargs="+", required=True)
-    s.add_argument("--trajectories", nargs="+", required=True)
-    s.add_argument("--out", required=True)
+    s.add_argument("--family", required=True, help="the family the results belong to")
+    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"], help="the S2 teacher that solved them")
+    s.add_argument("--results", nargs="+", required=True, help="result shards of the teacher on the train split")
+    s.add_argument("--trajectories", nargs="+", required=True, help="the matching trajectory shards")
+    s.add_argument("--out", required=True, help="demonstrations Parquet (one row per state-control pair)")
     s.set_defaults(func=cmd_demos)
 
     s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations (or fine-tune one: a DAgger round)")
-    s.add_argument("--demos", required=True)
+    s.add_argument("--demos", required=True, help="demonstrations Parquet (dualmp demos)")
     s.add_argument("--instances", required=True, nargs="+",
                    help="the instance file(s) the demonstrations and relabels were solved on")
-    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
     s.add_argument("--out", required=True, help="checkpoint (.pt)")
     s.add_argument("--log-csv", help="per-epoch loss terms")
     s.add_argument("--init", help="fine-tune this checkpoint (a DAgger round; epochs and lr from s1.dagger)")
     s.add_argument("--dagger", nargs="+", help="DAgger relabel files (dualmp dagger) mixed with the demonstrations")
     s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
                    help="with --init: the config section of the epochs, lr and replay share")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("dagger", help="roll S1 out and relabel its rejected rollouts with the S2 teacher")
     s.add_argument("--model", required=True, help="the S1 checkpoint to roll out")
-    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
-    s.add_argument("--instances", required=True)
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS), help="the S2 teacher that relabels")
+    s.add_argument("--instances", required=True, help="instance set Parquet")
     s.add_argument("--shard", help="k/n: every n-th instance from k")
-    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
     s.add_argument("--out", required=True, help="relabel rows Parquet (demonstration columns + traj_id)")
     s.add_argument("--summary", help="one row per instance: S1 outcome and relabel counts")
     s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
                    help="the config section of the relabel settings (and, with --block, of blocks and seed)")
     s.add_argument("--block", type=int, help="continual learning: relabel only this block (0-based) of the instances")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.set_defaults(func=cmd_dagger)
 
     s = sub.add_parser("probe-gather", help="continual learning: one (family, teacher)'s probe results per stage")
-    s.add_argument("--family", required=True)
-    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
+    s.add_argument("--family", required=True, help="the family of the probe results")
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS), help="the teacher of the S1 stages")
     s.add_argument("--stage", nargs="+", required=True, help="STAGE=FILE, e.g. Base=probe_Base.parquet, in order")
-    s.add_argument("--out", required=True)
+    s.add_argument("--out", required=True, help="probe Parquet (one row per stage x probe instance)")
     s.set_defaults(func=cmd_probe_gather)
 
     s = sub.add_parser("table4", help="Table 4 (continual learning) and its figures from probe.parquet files")
-    s.add_argument("--probes", nargs="+", required=True)
-    s.add_argument("--blocks", type=int, required=True)
-    s.add_argument("--out", default="reports/tables")
-    s.add_argument("--figures", default="reports/figures")
+    s.add_argument("--probes", nargs="+", required=True, help="probe files (dualmp probe-gather), one per (family, teacher)")
+    s.add_argument("--blocks", type=int, required=True, help="continual-learning blocks (stages Base, B0 ... B{blocks-1})")
+    s.add_argument("--out", default="reports/tables", help="directory of table4.{md,csv,tex} (default reports/tables)")
+    s.add_argument("--figures", default="reports/figures", help="directory of the CL figures (default reports/figures)")
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover"])
-    s.add_argument("--config", nargs="+", default=["config/config.yaml"])
-    s.add_argument("--instances-dir", default="data/instances")
-    s.add_argument("--families", nargs="+")
+    s.add_argument("what", choices=["s2", "s1", "handover"], help="which benchmark")
+    s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
+    s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
+    s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
@@ -420,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
-    s.add_argument("--timeout", type=float, default=60.0)
+    s.add_argument("--timeout", type=float, default=60.0, help="wall-clock seconds per instance (default 60)")
     s.add_argument("--models-dir", default="data/models", help="s1: base models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
@@ -428,11 +440,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _user_errors() -> tuple[type[Exception], ...]:
+    """The failures reported as one line (bad input, not a bug); InstanceFileError only
+    if its module was loaded (importing it would pull in pandas for every command)."""
+    errs: tuple[type[Exception], ...] = (CLIError, cfgmod.ConfigError, CorruptFileError)
+    scenario = sys.modules.get(f"{__package__}.scenario")
+    return errs + ((scenario.InstanceFileError,) if scenario else ())
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (CLIError, cfgmod.ConfigError, InstanceFileError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, _user_errors()):
+            raise
         print(f"dualmp {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -27,28 +27,52 @@ def merge(base: dict, over: dict) -> dict:
     return out
 
 
-def _key_path(err) -> str:
-    path = ".".join(str(p) for p in err.absolute_path)
-    if err.validator == "required":
-        missing = err.message.split("'")[1] if "'" in err.message else err.message
-        return f"{path}.{missing}" if path else missing
-    if err.validator == "additionalProperties" and "'" in err.message:
-        extra = err.message.split("'")[1]
-        return f"{path}.{extra}" if path else extra
-    return path or "<top level>"
+def _allowed_keys(sub: dict, root: dict) -> list[str]:
+    """The property names a (sub)schema allows, following $ref."""
+    while "$ref" in sub:
+        node = root
+        for part in sub["$ref"].lstrip("#/").split("/"):
+            node = node[part]
+        sub = node
+    return sorted(sub.get("properties", {}))
+
+
+def problems(cfg: dict) -> list[str]:
+    """One line per schema violation, naming the key (dotted path) and, for an
+    unknown key, its closest valid spelling.  The workflow's DAG-build check
+    (workflow/rules/config.smk) words them the same way."""
+    import difflib
+
+    import jsonschema
+
+    root = schema()
+    lines = []
+    validator = jsonschema.Draft202012Validator(root)
+    for err in sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path]):
+        path = ".".join(str(p) for p in err.absolute_path)
+        if err.validator == "additionalProperties":
+            allowed = _allowed_keys(err.schema, root)
+            for extra in sorted(set(err.instance) - set(allowed)):
+                key = f"{path}.{extra}" if path else extra
+                near = difflib.get_close_matches(extra, allowed, n=1, cutoff=0.5)
+                hint = f"; did you mean '{key[: len(key) - len(extra)]}{near[0]}'?" if near else ""
+                lines.append(f"key '{key}' is not a config key{hint} (allowed here: {', '.join(allowed)})")
+        elif err.validator == "required":
+            missing = err.message.split("'")[1] if "'" in err.message else err.message
+            key = f"{path}.{missing}" if path else missing
+            lines.append(f"key '{key}' is required")
+        else:
+            lines.append(f"key '{path or '<top level>'}': {err.message}")
+    return lines
 
 
 def validate(cfg: Any, where: str = "config") -> dict:
-    """Raise ConfigError naming the first bad key (all problems listed)."""
-    import jsonschema
-
+    """Raise ConfigError naming every bad key (the first ten)."""
     if not isinstance(cfg, dict):
         raise ConfigError(f"{where}: the config must be a mapping, got {type(cfg).__name__}")
-    v = jsonschema.Draft202012Validator(schema())
-    errors = sorted(v.iter_errors(cfg), key=lambda e: list(e.absolute_path))
-    if errors:
-        lines = [f"  key '{_key_path(e)}': {e.message}" for e in errors[:10]]
-        raise ConfigError(f"{where} is invalid:\n" + "\n".join(lines))
+    lines = problems(cfg)
+    if lines:
+        raise ConfigError(f"{where} is invalid:\n" + "\n".join(f"  {line}" for line in lines[:10]))
     return cfg
 
 

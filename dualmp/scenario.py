@@ -112,9 +112,9 @@ def instances_frame(scenarios: list[Scenario]) -> pd.DataFrame:
 
 def write_instances(scenarios: list[Scenario], path: str | Path) -> None:
     """Write an instance set; byte-identical for identical scenarios."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    instances_frame(scenarios).to_parquet(path, index=False, engine="pyarrow", compression="zstd")
+    from .io import write_parquet
+
+    write_parquet(instances_frame(scenarios), path)  # atomic: a killed job leaves no half file
 
 
 def read_table(path: str | Path, required: tuple[str, ...], what: str) -> pd.DataFrame:

@@ -63,7 +63,8 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     six planner rows, and every result file covering its eval instances exactly once."""
     _copy_workflow(root, tmp_path)
     over = tmp_path / "config/ci.yaml"
-    over.write_text("families: [LS, BT]\ns2: {bootstrap_shards: 1}\n")
+    # two eval shards: the gather and the kill-one-shard restart below need them
+    over.write_text("families: [LS, BT]\nevaluate: {shards: 2}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
     planners = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm"]
     t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")

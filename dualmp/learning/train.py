@@ -18,7 +18,8 @@ control at a query is exactly the one chosen ``hold`` steps before: the target
 matches what the planner adds the prediction to.
 
 Training is deterministic for a fixed seed on one thread
-(``torch.set_num_threads(1)``).
+(``dualmp.torch_setup.set_threads(1)``, the CLI's default ``--threads``; the
+caller sets the thread count, Snakemake jobs from their ``threads:``).
 """
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from ..io import CorruptFileError, atomic_path
 from ..scenario import Scenario
 from .demos import DEMO_COLUMNS
 from .features import CONTEXT_LEN, compute_features, history_windows, situation_grid, static_dynamics, to_local
@@ -280,7 +282,6 @@ def evaluate_model(model: S1Policy | dict | str | Path, demos_df: pd.DataFrame, 
     """Every loss term (and the weighted total ``loss``) of a model on a demonstration
     set, in eval mode; rollout terms on up to ``max_val_rollouts`` starts."""
     cfg = merged_config(cfg)
-    torch.set_num_threads(1)
     if not isinstance(model, S1Policy):
         model = model_from_checkpoint(model)
     was_training = model.training
@@ -311,7 +312,6 @@ def train_model(
     warm start, so a fine-tuned policy lives in the same normalised space.
     """
     cfg = merged_config(cfg)
-    torch.set_num_threads(1)
     seed = int(cfg["seed"])
     torch.manual_seed(seed)
     t_start = time.perf_counter()
@@ -410,10 +410,9 @@ def train_model(
 
 
 def write_log(rows: list[dict], path: str | Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """The per-epoch CSV, written atomically (a killed job leaves no half log)."""
     cols = ["epoch", "loss", *TERMS, "val_loss", *[f"val_{k}" for k in TERMS], "lr", "seconds"]
-    with path.open("w", newline="") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         wr.writeheader()
         for r in rows:
@@ -445,18 +444,29 @@ def make_checkpoint(model: S1Policy, train_cfg: dict, info: dict) -> dict:
 
 
 def save_checkpoint(ckpt: dict, path: str | Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(ckpt, path)
+    """Write atomically: a job killed while saving leaves no truncated .pt behind."""
+    with atomic_path(path) as tmp:
+        torch.save(ckpt, tmp)
+
+
+class CheckpointError(CorruptFileError):
+    """A checkpoint file that is missing, unreadable or not a dualmp S1 policy."""
 
 
 def load_checkpoint(path: str | Path) -> dict:
-    """Load with ``weights_only=True`` and check the format."""
-    ckpt = torch.load(Path(path), map_location="cpu", weights_only=True)
+    """Load with ``weights_only=True`` and check the format; CheckpointError names the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, foreign pickle, ...: torch raises many kinds
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file ({detail[:200]})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a dualmp S1 checkpoint")
+        raise CheckpointError(f"{path} is not a dualmp S1 checkpoint")
     if int(ckpt.get("format_version", -1)) != FORMAT_VERSION:
-        raise ValueError(f"{path}: checkpoint format version {ckpt.get('format_version')} != {FORMAT_VERSION}")
+        raise CheckpointError(f"{path}: checkpoint format version {ckpt.get('format_version')} != {FORMAT_VERSION}")
     return ckpt
 
 

@@ -267,7 +267,6 @@ class NeuralPlanner:
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
                  settings: LoopSettings | None = None, progress_window: int | None = None,
                  progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0) -> None:
-        torch.set_num_threads(1)
         if isinstance(model, S1Policy):
             self.model = model.eval()
         else:

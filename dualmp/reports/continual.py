@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from ..io import save_figure  # noqa: E402
 from ..scenario import read_table  # noqa: E402
 from .tables import _md_table, _tex_escape, _tex_table, _write, wilson_interval  # noqa: E402
 
@@ -111,7 +112,7 @@ def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path)
         fig.tight_layout()
         for ext in ("png", "pdf"):
             path = out_dir / f"continual_{what}.{ext}"
-            fig.savefig(path, dpi=150)
+            save_figure(fig, path, dpi=150)
             paths.append(path)
         plt.close(fig)
     return paths

@@ -11,6 +11,7 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..dynamics import drift_np  # noqa: E402
+from ..io import save_figure  # noqa: E402
 from ..routing import reference_route  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 
@@ -52,5 +53,5 @@ def save_scenario_figure(sc: Scenario, out: str | Path, trajectories: dict[str, 
         draw_trajectory(ax, np.asarray(states), name, c)
     ax.legend(loc="lower right", fontsize=7, framealpha=0.85)
     fig.tight_layout()
-    fig.savefig(out)
+    save_figure(fig, out)
     plt.close(fig)

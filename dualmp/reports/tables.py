@@ -35,6 +35,8 @@ import warnings
 import numpy as np
 import pandas as pd
 
+from ..io import write_csv, write_text
+
 N_BOOT = 2000
 SEED = 20240607
 LEVEL = 0.95
@@ -389,9 +391,9 @@ CI_NOTE = ("Brackets: 95 % CI (Wilson for a family's success rate and counts; pe
 
 def _write(out_dir: Path, stem: str, md: str, csv: pd.DataFrame, tex: str) -> list[Path]:
     paths = [out_dir / f"{stem}.md", out_dir / f"{stem}.csv", out_dir / f"{stem}.tex"]
-    paths[0].write_text(md)
-    csv.to_csv(paths[1], index=False)
-    paths[2].write_text(tex)
+    write_text(paths[0], md)  # atomic writes: a killed job leaves no half table
+    write_csv(csv, paths[1])
+    write_text(paths[2], tex)
     return paths
 
 
@@ -499,7 +501,7 @@ def write_comparison(t2: dict, t3: dict, t5: dict | None, res: dict, out_dir: Pa
               "n depends on how often S1 is rejected, so the cold/warm times are compared over different "
               "instance sets from the paper's.", ""]
     p = out_dir / "comparison.md"
-    p.write_text("\n".join(L))
+    write_text(p, "\n".join(L))
     return p
 
 

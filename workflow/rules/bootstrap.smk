@@ -20,13 +20,20 @@ rule bootstrap_shard:
         # rerun triggers: this teacher's settings and the timeout
         solver_cfg=lambda w: canon(config["s2"][w.teacher]),
         timeout=config["s2"]["timeout_s"],
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=solve_mem(teacher_kind),
+        runtime=solve_runtime(teacher_kind, "train", BOOT_SHARDS),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/bootstrap/{family}/{teacher}/shard_{shard}.log",
     benchmark:
         "benchmarks/bootstrap/{family}/{teacher}/shard_{shard}.tsv"
     shell:
         "dualmp solve --instances {input} --planner {params.planner} --shard {wildcards.shard}/{params.nshards} "
-        "--config {CONFIGFILES} --out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
+        "--config {params.config} --threads {threads} --out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
 
 
 rule demos:
@@ -35,6 +42,12 @@ rule demos:
         trajectories=expand("data/bootstrap/{{family}}/{{teacher}}/trajectories_{k}.parquet", k=range(BOOT_SHARDS)),
     output:
         "data/demos/{family}/{teacher}.parquet",
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/demos/{family}/{teacher}.log",
     shell:

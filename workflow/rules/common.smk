@@ -1,4 +1,7 @@
-# Shared helpers: config-driven wildcards and the config files handed to the CLI.
+# Shared helpers: config-driven wildcards.  The steps read the run's merged
+# config from RUN_CONFIG (config.smk): `--config {params.config}` in each rule;
+# the config *values* a rule depends on are its other params (canon(...)), the
+# rerun triggers, so exactly the affected jobs rerun.
 import json
 import re
 from pathlib import Path
@@ -6,25 +9,6 @@ from pathlib import Path
 FAMILIES = list(config["families"])
 SPLITS = ["train", "eval", "probe"]
 TEACHERS = {"cbf": "CBF", "mpc": "MPC"}  # teacher wildcard -> S2 planner name
-
-# Lint note: the shell commands use CONFIGFILES directly, not through params:,
-# on purpose. A params: value is a rerun trigger, and the *names* of the config
-# files do not change any result; the config *values* each rule depends on are
-# passed as params: (canon(...)) instead, so exactly the affected jobs rerun.
-#
-# The CLI reads the same config files Snakemake merged (config.yaml first,
-# then any --configfile overlay), so each step also runs by hand.
-# Snakemake lists --configfile overlays before the Snakefile's own file, so
-# put config/config.yaml first to keep the merge order.  Command-line
-# `--config key=value` overrides do not reach the CLI: use an overlay file.
-_BASE = Path("config/config.yaml").resolve()
-_OVERLAYS = [str(p) for p in workflow.configfiles if Path(p).resolve() != _BASE]
-CONFIGFILES = " ".join(["config/config.yaml"] + _OVERLAYS)
-if workflow.config_settings.config:
-    raise ValueError(
-        "dualmp: `--config key=value` overrides are not passed to the pipeline steps; "
-        "put them in an overlay file and use `--configfile FILE` instead"
-    )
 
 
 wildcard_constraints:
@@ -56,3 +40,31 @@ def s1_model(w):
     t = s1_teacher(w.planner)
     rounds = int(config["s1"].get("dagger", {}).get("rounds", 0))
     return [] if t is None else [model_path(w.family, t, rounds)]
+
+
+# Helpers of the stage files (kept here: `snakemake --lint` wants rules and
+# functions in separate files).
+def _dagger_cfg():
+    """The relabel and fine-tuning settings (not `rounds`: adding a round must not redo the earlier ones)."""
+    return canon({k: v for k, v in config["s1"].get("dagger", {}).items() if k != "rounds"})
+
+
+def _cl_cfg():
+    return canon(config["continual"])
+
+
+def cl_model(family, teacher, stage):
+    """The checkpoint of a continual-learning stage (Base: the bootstrap model)."""
+    if stage == "Base":
+        return f"data/models/{family}/{teacher}/base.pt"
+    return f"data/continual/{family}/{teacher}/block{int(stage[1:])}.pt"
+
+
+def family_files(fam):
+    """Everything one family needs up to its results (the family_{fam} targets)."""
+    return [
+        *expand("data/instances/{family}/{split}.parquet", family=[fam], split=SPLITS),
+        *expand("data/demos/{family}/{teacher}.parquet", family=[fam], teacher=TEACHERS),
+        *expand("data/models/{family}/{teacher}/base.pt", family=[fam], teacher=TEACHERS),
+        *expand("data/results/{family}/{planner}.parquet", family=[fam], planner=PLANNERS),
+    ]

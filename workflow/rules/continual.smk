@@ -14,17 +14,6 @@ wildcard_constraints:
     stage="Base|B\d+",
 
 
-def _cl_cfg():
-    return canon(config["continual"])
-
-
-def cl_model(family, teacher, stage):
-    """The checkpoint of a continual-learning stage (Base: the bootstrap model)."""
-    if stage == "Base":
-        return f"data/models/{family}/{teacher}/base.pt"
-    return f"data/continual/{family}/{teacher}/block{int(stage[1:])}.pt"
-
-
 rule continual_relabel:
     input:
         model=lambda w: cl_model(w.family, w.teacher, "Base" if int(w.block) == 0 else f"B{int(w.block) - 1}"),
@@ -36,13 +25,21 @@ rule continual_relabel:
         cl_cfg=_cl_cfg(),  # rerun triggers
         solver_cfg=lambda w: canon(config["s2"][w.teacher]),
         s1_cfg=canon(config["s1"].get("planner", {})),
+        timeout=config["s2"]["timeout_s"],
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=solve_mem(teacher_kind),
+        runtime=relabel_runtime(math.ceil(_count("eval") / CL_BLOCKS)),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/relabel_block{block}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/relabel_block{block}.tsv"
     shell:
         "dualmp dagger --model {input.model} --teacher {wildcards.teacher} --instances {input.instances} "
-        "--section continual --block {wildcards.block} --config {CONFIGFILES} "
+        "--section continual --block {wildcards.block} --config {params.config} --threads {threads} "
         "--out {output.rows} --summary {output.summary} > {log} 2>&1"
 
 
@@ -60,12 +57,21 @@ rule continual_train:
     params:
         train_cfg=canon(config["s1"]["train"]),  # rerun triggers
         cl_cfg=_cl_cfg(),
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=MEM_TRAIN,
+        # bootstrap rows (train split) plus the relabels of the eval blocks so far
+        runtime=train_runtime(config["continual"].get("epochs", 12), _count("train") + _count("eval")),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/train_block{block}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/train_block{block}.tsv"
     shell:
-        "dualmp train --demos {input.demos} --instances {input.train} {input.eval} --config {CONFIGFILES} "
+        "dualmp train --demos {input.demos} --instances {input.train} {input.eval} --config {params.config} "
+        "--threads {threads} "
         "--init {input.init} --dagger {input.relabels} --section continual "
         "--out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
 
@@ -77,13 +83,22 @@ rule continual_probe_stage:
     output:
         results="data/continual/{family}/{teacher}/probe_{stage}.parquet",
     params:
-        s1_cfg=canon(config["s1"].get("planner", {})),  # rerun trigger
+        s1_cfg=canon(config["s1"].get("planner", {})),  # rerun triggers
+        timeout=config["s2"]["timeout_s"],  # the per-instance limit of the NN runs
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=MEM_SOLVE,
+        runtime=solve_runtime("NN", "probe", 1),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/probe_{stage}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/probe_{stage}.tsv"
     shell:
-        "dualmp solve --instances {input.instances} --planner NN --model {input.model} --config {CONFIGFILES} "
+        "dualmp solve --instances {input.instances} --planner NN --model {input.model} --config {params.config} "
+        "--threads {threads} "
         "--out {output.results} > {log} 2>&1"
 
 
@@ -94,6 +109,12 @@ rule continual_probe:
         "data/continual/{family}/{teacher}/probe.parquet",
     params:
         stages=lambda w, input: " ".join(f"{s}={p}" for s, p in zip(CL_STAGES, input)),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/probe.log",
     shell:
@@ -109,6 +130,12 @@ rule table4:
         expand("reports/figures/continual_{what}.{ext}", what=["success", "quality"], ext=["png", "pdf"]),
     params:
         blocks=CL_BLOCKS,
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/table4.log",
     shell:

@@ -11,11 +11,6 @@ wildcard_constraints:
     round=r"[1-9]\d*",
 
 
-def _dagger_cfg():
-    """The relabel and fine-tuning settings (not `rounds`: adding a round must not redo the earlier ones)."""
-    return canon({k: v for k, v in config["s1"].get("dagger", {}).items() if k != "rounds"})
-
-
 rule dagger_relabel:
     input:
         model=lambda w: model_path(w.family, w.teacher, int(w.round) - 1),
@@ -29,13 +24,20 @@ rule dagger_relabel:
         solver_cfg=lambda w: canon(config["s2"][w.teacher]),
         s1_cfg=canon(config["s1"].get("planner", {})),
         timeout=config["s2"]["timeout_s"],
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=solve_mem(teacher_kind),
+        runtime=relabel_runtime(_count("train")),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/dagger/{family}/{teacher}/round{round}.log",
     benchmark:
         "benchmarks/dagger/{family}/{teacher}/round{round}.tsv"
     shell:
         "dualmp dagger --model {input.model} --teacher {wildcards.teacher} --instances {input.instances} "
-        "--config {CONFIGFILES} --out {output.rows} --summary {output.summary} > {log} 2>&1"
+        "--config {params.config} --threads {threads} --out {output.rows} --summary {output.summary} > {log} 2>&1"
 
 
 rule dagger_train:
@@ -50,13 +52,21 @@ rule dagger_train:
     params:
         train_cfg=canon(config["s1"]["train"]),  # rerun triggers
         dagger_cfg=_dagger_cfg(),
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=MEM_TRAIN,
+        # bootstrap rows plus every round's relabels: up to (1 + rounds) x the train set
+        runtime=train_runtime(config["s1"].get("dagger", {}).get("epochs", 12), (1 + DAGGER_ROUNDS) * _count("train")),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/models/{family}/{teacher}/dagger{round}.log",
     benchmark:
         "benchmarks/models/{family}/{teacher}/dagger{round}.tsv"
     shell:
-        "dualmp train --demos {input.demos} --instances {input.instances} --config {CONFIGFILES} "
-        "--init {input.init} --dagger {input.dagger} --out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
+        "dualmp train --demos {input.demos} --instances {input.instances} --config {params.config} "
+        "--threads {threads} --init {input.init} --dagger {input.dagger} --out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
 
 
 rule s1_models:

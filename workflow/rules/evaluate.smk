@@ -22,13 +22,20 @@ rule evaluate_shard:
         s2_cfg=canon(config["s2"]),
         dual_cfg=lambda w: canon(config["dual"]) if w.planner.startswith("DMP-") else "",
         s1_cfg=lambda w: canon(config["s1"].get("planner", {})) if w.planner == "NN" or w.planner.startswith("DMP-") else "",
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=solve_mem(planner_kind),
+        runtime=solve_runtime(planner_kind, "eval", EVAL_SHARDS),
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/eval/{family}/{planner}/shard_{shard}.log",
     benchmark:
         "benchmarks/eval/{family}/{planner}/shard_{shard}.tsv"
     shell:
         "dualmp solve --instances {input.instances} --planner {wildcards.planner} {params.model} "
-        "--shard {wildcards.shard}/{params.nshards} --config {CONFIGFILES} "
+        "--shard {wildcards.shard}/{params.nshards} --config {params.config} --threads {threads} "
         "--out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
 
 
@@ -40,6 +47,12 @@ rule gather_eval:
     output:
         results="data/results/{family}/{planner}.parquet",
         trajectories="data/trajectories/{family}/{planner}.parquet",
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/gather/{family}/{planner}.log",
     shell:

@@ -6,6 +6,12 @@ rule family_figure:
         "data/instances/{family}/eval.parquet",
     output:
         "reports/figures/families/{family}.png",
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/figures/families/{family}.log",
     shell:
@@ -29,6 +35,12 @@ rule tables:
     params:
         families=" ".join(FAMILIES),
         planners=" ".join(PLANNERS),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/tables.log",
     shell:

@@ -1,6 +1,13 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-description: dualmp workflow configuration (config/config.yaml; overlays such as config/test.yaml are merged on top)
+description: >-
+  dualmp workflow configuration (config/config.yaml; overlays such as
+  config/test.yaml and `--config` values are merged on top).  Strict: every
+  object lists its keys (additionalProperties: false), so a misspelt key fails
+  at DAG build, named with its closest valid spelling.  The solver and
+  training sections list the fields of the dataclasses they configure
+  (tests/test_config.py keeps them in step).
 type: object
+additionalProperties: false
 definitions:
   range:
     type: array
@@ -27,6 +34,7 @@ definitions:
     items: {type: number}
     minItems: 2
     maxItems: 2
+  goal_tol: {type: number, exclusiveMinimum: 0}
   regimes:
     type: array
     minItems: 1
@@ -38,27 +46,35 @@ definitions:
     properties:
       count: {type: integer, minimum: 0}
       seed: {type: integer, minimum: 0}
-  common:
+  # Every family lists the common keys (bounds, start, goal, goal_tol,
+  # regimes) itself: with explicit properties, additionalProperties: false can
+  # name a misspelt key (an allOf of shared parts could not).
+  boxes:
     type: object
-    required: [bounds, start, goal, goal_tol, regimes]
+    additionalProperties: false
+    required: [bounds, start, goal, goal_tol, regimes, n_boxes, side, center_range, keep_start_goal, keep_between]
     properties:
       bounds: {$ref: "#/definitions/bounds"}
       start: {$ref: "#/definitions/point"}
       goal: {$ref: "#/definitions/point"}
-      goal_tol: {type: number, exclusiveMinimum: 0}
+      goal_tol: {$ref: "#/definitions/goal_tol"}
       regimes: {$ref: "#/definitions/regimes"}
-  boxes:
-    allOf:
-      - $ref: "#/definitions/common"
-      - type: object
-        required: [n_boxes, side, center_range, keep_start_goal, keep_between]
-        properties:
-          n_boxes: {$ref: "#/definitions/intrange"}
-          side: {$ref: "#/definitions/posrange"}
-          center_range: {$ref: "#/definitions/range"}
-          keep_start_goal: {type: number, minimum: 0}
-          keep_between: {type: number, minimum: 0}
-          place_tries: {type: integer, minimum: 1}
+      n_boxes: {$ref: "#/definitions/intrange"}
+      side: {$ref: "#/definitions/posrange"}
+      center_range: {$ref: "#/definitions/range"}
+      keep_start_goal: {type: number, minimum: 0}
+      keep_between: {type: number, minimum: 0}
+      place_tries: {type: integer, minimum: 1}
+  drift_sink:
+    type: object
+    additionalProperties: false
+    required: [a, b, s]
+    properties: {a: {$ref: "#/definitions/range"}, b: {$ref: "#/definitions/range"}, s: {$ref: "#/definitions/range"}}
+  drift_rotate:
+    type: object
+    additionalProperties: false
+    required: [d, omega]
+    properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
 required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual]
 properties:
   families:
@@ -89,22 +105,10 @@ properties:
     additionalProperties: false
     required: [sink, rotate_cw, rotate_ccw, weak_shear]
     properties:
-      sink:
-        type: object
-        required: [a, b, s]
-        properties: {a: {$ref: "#/definitions/range"}, b: {$ref: "#/definitions/range"}, s: {$ref: "#/definitions/range"}}
-      rotate_cw:
-        type: object
-        required: [d, omega]
-        properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
-      rotate_ccw:
-        type: object
-        required: [d, omega]
-        properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
-      weak_shear:
-        type: object
-        required: [a, b, s]
-        properties: {a: {$ref: "#/definitions/range"}, b: {$ref: "#/definitions/range"}, s: {$ref: "#/definitions/range"}}
+      sink: {$ref: "#/definitions/drift_sink"}
+      rotate_cw: {$ref: "#/definitions/drift_rotate"}
+      rotate_ccw: {$ref: "#/definitions/drift_rotate"}
+      weak_shear: {$ref: "#/definitions/drift_sink"}
   family_params:
     type: object
     additionalProperties: false
@@ -113,53 +117,69 @@ properties:
       LS: {$ref: "#/definitions/boxes"}
       DC: {$ref: "#/definitions/boxes"}
       SW:
-        allOf:
-          - $ref: "#/definitions/common"
-          - type: object
-            required: [n_walls, rows, thickness, gap_width, gap_offset]
-            properties:
-              n_walls: {$ref: "#/definitions/intrange"}
-              rows: {type: array, items: {type: number}, minItems: 1}
-              thickness: {$ref: "#/definitions/posrange"}
-              gap_width: {$ref: "#/definitions/posrange"}
-              gap_offset: {$ref: "#/definitions/range"}
+        type: object
+        additionalProperties: false
+        required: [bounds, start, goal, goal_tol, regimes, n_walls, rows, thickness, gap_width, gap_offset]
+        properties:
+          bounds: {$ref: "#/definitions/bounds"}
+          start: {$ref: "#/definitions/point"}
+          goal: {$ref: "#/definitions/point"}
+          goal_tol: {$ref: "#/definitions/goal_tol"}
+          regimes: {$ref: "#/definitions/regimes"}
+          n_walls: {$ref: "#/definitions/intrange"}
+          rows: {type: array, items: {type: number}, minItems: 1}
+          thickness: {$ref: "#/definitions/posrange"}
+          gap_width: {$ref: "#/definitions/posrange"}
+          gap_offset: {$ref: "#/definitions/range"}
       MB:
-        allOf:
-          - $ref: "#/definitions/common"
-          - type: object
-            required: [thickness, vertical_x, v_gap, horizontal_y, p_horizontal, h_gap, gap_center]
-            properties:
-              thickness: {type: number, exclusiveMinimum: 0}
-              vertical_x: {type: array, items: {type: number}}
-              v_gap: {$ref: "#/definitions/posrange"}
-              horizontal_y: {type: array, items: {type: number}}
-              p_horizontal: {type: number, minimum: 0, maximum: 1}
-              h_gap: {$ref: "#/definitions/posrange"}
-              gap_center: {$ref: "#/definitions/range"}
+        type: object
+        additionalProperties: false
+        required: [bounds, start, goal, goal_tol, regimes, thickness, vertical_x, v_gap, horizontal_y, p_horizontal, h_gap, gap_center]
+        properties:
+          bounds: {$ref: "#/definitions/bounds"}
+          start: {$ref: "#/definitions/point"}
+          goal: {$ref: "#/definitions/point"}
+          goal_tol: {$ref: "#/definitions/goal_tol"}
+          regimes: {$ref: "#/definitions/regimes"}
+          thickness: {type: number, exclusiveMinimum: 0}
+          vertical_x: {type: array, items: {type: number}}
+          v_gap: {$ref: "#/definitions/posrange"}
+          horizontal_y: {type: array, items: {type: number}}
+          p_horizontal: {type: number, minimum: 0, maximum: 1}
+          h_gap: {$ref: "#/definitions/posrange"}
+          gap_center: {$ref: "#/definitions/range"}
       LSM:
-        allOf:
-          - $ref: "#/definitions/common"
-          - type: object
-            required: [rows, barrier_center, barrier_width, barrier_height, blocker_size, blocker_center, blocker_drop]
-            properties:
-              rows: {type: array, items: {type: number}, minItems: 1}
-              barrier_center: {$ref: "#/definitions/range"}
-              barrier_width: {$ref: "#/definitions/posrange"}
-              barrier_height: {$ref: "#/definitions/posrange"}
-              blocker_size: {$ref: "#/definitions/posrange"}
-              blocker_center: {$ref: "#/definitions/range"}
-              blocker_drop: {$ref: "#/definitions/range"}
+        type: object
+        additionalProperties: false
+        required: [bounds, start, goal, goal_tol, regimes, rows, barrier_center, barrier_width, barrier_height, blocker_size, blocker_center, blocker_drop]
+        properties:
+          bounds: {$ref: "#/definitions/bounds"}
+          start: {$ref: "#/definitions/point"}
+          goal: {$ref: "#/definitions/point"}
+          goal_tol: {$ref: "#/definitions/goal_tol"}
+          regimes: {$ref: "#/definitions/regimes"}
+          rows: {type: array, items: {type: number}, minItems: 1}
+          barrier_center: {$ref: "#/definitions/range"}
+          barrier_width: {$ref: "#/definitions/posrange"}
+          barrier_height: {$ref: "#/definitions/posrange"}
+          blocker_size: {$ref: "#/definitions/posrange"}
+          blocker_center: {$ref: "#/definitions/range"}
+          blocker_drop: {$ref: "#/definitions/range"}
       BT:
-        allOf:
-          - $ref: "#/definitions/common"
-          - type: object
-            required: [side, thickness, center_x, center_y, opening]
-            properties:
-              side: {$ref: "#/definitions/posrange"}
-              thickness: {$ref: "#/definitions/posrange"}
-              center_x: {$ref: "#/definitions/range"}
-              center_y: {$ref: "#/definitions/range"}
-              opening: {$ref: "#/definitions/posrange"}
+        type: object
+        additionalProperties: false
+        required: [bounds, start, goal, goal_tol, regimes, side, thickness, center_x, center_y, opening]
+        properties:
+          bounds: {$ref: "#/definitions/bounds"}
+          start: {$ref: "#/definitions/point"}
+          goal: {$ref: "#/definitions/point"}
+          goal_tol: {$ref: "#/definitions/goal_tol"}
+          regimes: {$ref: "#/definitions/regimes"}
+          side: {$ref: "#/definitions/posrange"}
+          thickness: {$ref: "#/definitions/posrange"}
+          center_x: {$ref: "#/definitions/range"}
+          center_y: {$ref: "#/definitions/range"}
+          opening: {$ref: "#/definitions/posrange"}
   s2:
     type: object
     additionalProperties: false
@@ -167,12 +187,63 @@ properties:
     properties:
       timeout_s: {type: number, exclusiveMinimum: 0}
       bootstrap_shards: {type: integer, minimum: 1}
-      cbf: {type: object, description: "fields of dualmp.planners.cbf.CBFSettings"}
+      cbf:
+        type: object
+        additionalProperties: false
+        description: "fields of dualmp.planners.cbf.CBFSettings"
+        properties:
+          barrier: {enum: [distance, superellipse]}
+          exponent: {type: number, exclusiveMinimum: 0}
+          margin: {type: number, minimum: 0}
+          adapt_margin: {type: boolean}
+          min_margin: {type: number, minimum: 0}
+          condition: {enum: [discrete, continuous]}
+          gamma: {type: number, exclusiveMinimum: 0}
+          lookahead: {type: number, exclusiveMinimum: 0}
+          speed: {type: number, exclusiveMinimum: 0}
+          route_clearance: {type: number, minimum: 0}
+          cover_eps: {type: number, minimum: 0}
+          bounds_margin: {type: number, minimum: 0}
+          slack_weight: {type: number, exclusiveMinimum: 0}
+          constraint_tol: {type: number, exclusiveMinimum: 0}
+          row_eps: {type: number, minimum: 0}
       mpc:
         type: object
-        description: "solver (fatrop | ipopt | sqp_rti) plus fields of dualmp.planners.mpc.MPCSettings"
+        additionalProperties: false
+        description: "solver plus the fields of dualmp.planners.mpc.MPCSettings"
         properties:
           solver: {enum: [fatrop, ipopt, sqp_rti]}
+          horizon: {type: integer, minimum: 1}
+          du_max: {type: number, exclusiveMinimum: 0}
+          w_pos: {type: number, minimum: 0}
+          w_u: {type: number, minimum: 0}
+          w_du: {type: number, minimum: 0}
+          w_term: {type: number, minimum: 0}
+          obstacle_model: {enum: [distance, superellipse]}
+          margin: {type: number, minimum: 0}
+          inflate: {type: number, minimum: 0}
+          exponent: {type: integer, minimum: 2}
+          w_clear: {type: number, minimum: 0}
+          clear_extra: {type: number, minimum: 0}
+          n_obstacles: {type: integer, minimum: 0}
+          w_slack_l1: {type: number, minimum: 0}
+          w_slack_l2: {type: number, minimum: 0}
+          ref_spacing: {type: number, exclusiveMinimum: 0}
+          route_clearance: {type: number, minimum: 0}
+          bounds_margin: {type: number, minimum: 0}
+          replan_deviation: {type: number, exclusiveMinimum: 0}
+          replan_every: {type: integer, minimum: 1}
+          stall_steps: {type: integer, minimum: 1}
+          stall_progress: {type: number, minimum: 0}
+          max_iter: {type: integer, minimum: 1}
+          tol: {type: number, exclusiveMinimum: 0}
+          mu_init: {type: number, exclusiveMinimum: 0}
+          rti_iters: {type: integer, minimum: 1}
+          rti_qpsol: {enum: [hpipm, qrqp, osqp]}
+          max_fallback: {type: integer, minimum: 0}
+          rescue_du_max: {type: number, exclusiveMinimum: 0}
+          safety_check: {type: boolean}
+          jit: {type: boolean}
   s1:
     type: object
     additionalProperties: false
@@ -181,7 +252,7 @@ properties:
       planner:
         type: object
         additionalProperties: false
-        description: "run-time options of dualmp.planners.neural.NeuralPlanner"
+        description: "run-time options of dualmp.planners.neural.NeuralPlanner (dualmp.solve.S1_PLANNER_KEYS)"
         properties:
           capture_radius: {type: number, minimum: 0}
           escape: {type: boolean}
@@ -200,12 +271,57 @@ properties:
           lr: {type: number, exclusiveMinimum: 0}
       train:
         type: object
-        description: "options of dualmp.learning.train.DEFAULT_TRAIN_CONFIG (epochs, lr, weights, ...)"
+        additionalProperties: false
+        description: "keys of dualmp.learning.train.DEFAULT_TRAIN_CONFIG"
         properties:
           epochs: {type: integer, minimum: 1}
           lr: {type: number, exclusiveMinimum: 0}
+          weight_decay: {type: number, minimum: 0}
           batch_size: {type: integer, minimum: 1}
+          val_fraction: {type: number, minimum: 0, exclusiveMaximum: 1}
+          grad_clip: {type: number, exclusiveMinimum: 0}
+          huber_delta: {type: number, exclusiveMinimum: 0}
+          rollout_horizon: {type: integer, minimum: 1}
+          rollout_every: {type: integer, minimum: 0}
+          progress_fraction: {type: number, minimum: 0, maximum: 1}
+          obs_margin: {type: number, minimum: 0}
+          max_val_rollouts: {type: integer, minimum: 0}
+          max_rows_per_epoch: {type: [integer, "null"], minimum: 1}
           seed: {type: integer, minimum: 0}
+          weights:
+            type: object
+            additionalProperties: false
+            description: "loss-term weights (dualmp.learning.losses.DEFAULT_WEIGHTS)"
+            properties:
+              u: {type: number, minimum: 0}
+              x: {type: number, minimum: 0}
+              dir: {type: number, minimum: 0}
+              spd: {type: number, minimum: 0}
+              prog: {type: number, minimum: 0}
+              roll: {type: number, minimum: 0}
+              smo: {type: number, minimum: 0}
+              obs: {type: number, minimum: 0}
+          model:
+            type: object
+            additionalProperties: false
+            description: "fields of dualmp.learning.model.ModelConfig"
+            properties:
+              context_len: {type: integer, minimum: 1}
+              grid_n: {type: integer, minimum: 1}
+              dyn_dim: {type: integer, minimum: 1}
+              goal_dim: {type: integer, minimum: 1}
+              conv_channels:
+                type: array
+                items: {type: integer, minimum: 1}
+                minItems: 3
+                maxItems: 3
+              kernel: {type: integer, minimum: 1}
+              sit_width: {type: integer, minimum: 1}
+              dyn_width: {type: integer, minimum: 1}
+              goal_width: {type: integer, minimum: 1}
+              hidden: {type: integer, minimum: 1}
+              dropout: {type: number, minimum: 0, exclusiveMaximum: 1}
+              hold: {type: integer, minimum: 1}
   continual:
     type: object
     additionalProperties: false
@@ -234,6 +350,7 @@ properties:
   dual:
     type: object
     additionalProperties: false
+    description: "fields of dualmp.planners.dual.DualSettings"
     properties:
       threshold: {type: number, exclusiveMinimum: 0, maximum: 1}
       time_quantile: {type: number, minimum: 0, maximum: 1}

@@ -1,0 +1,113 @@
+# The run's configuration, settled before the stage files are read:
+#  1. `--config` overrides get YAML types (Snakemake reads nested values such as
+#     `--config 's2={timeout_s: 30}'` with YAML's BaseLoader: every leaf a string);
+#  2. the merged config is checked strictly against the schema, so a misspelt
+#     key anywhere fails here, at DAG build, naming the key and the closest
+#     valid spelling;
+#  3. it is written once as JSON under logs/config/, named by its content, and
+#     every step reads that file (RUN_CONFIG), so what a step sees is exactly
+#     what this run merged, overrides included.
+import difflib
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+
+import jsonschema
+import yaml
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def _typed(value):
+    """A --config leaf as YAML would read it (YAML 1.1 reads 1e-3 as a string: make it a float)."""
+    if isinstance(value, dict):
+        return {k: _typed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_typed(v) for v in value]
+    if not isinstance(value, str):
+        return value
+    try:
+        out = yaml.safe_load(value)
+    except yaml.YAMLError:
+        return value
+    if isinstance(out, str) and _NUMBER.fullmatch(out):
+        return float(out)
+    return out if isinstance(out, (bool, int, float, type(None))) else value
+
+
+def _apply_overrides(cfg, overrides):
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(cfg.get(key), dict):
+            _apply_overrides(cfg[key], value)
+        else:
+            cfg[key] = _typed(value)
+
+
+def _allowed_keys(schema, root):
+    """The property names a (sub)schema allows, following $ref."""
+    while "$ref" in schema:
+        node = root
+        for part in schema["$ref"].lstrip("#/").split("/"):
+            node = node[part]
+        schema = node
+    return sorted(schema.get("properties", {}))
+
+
+def config_problems(cfg, schema):
+    """One line per problem, each naming the key (dotted path) and, for an unknown
+    key, the closest valid spelling."""
+    lines = []
+    validator = jsonschema.Draft202012Validator(schema)
+    for err in sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path]):
+        path = ".".join(str(p) for p in err.absolute_path)
+        if err.validator == "additionalProperties":
+            allowed = _allowed_keys(err.schema, schema)
+            for extra in sorted(set(err.instance) - set(allowed)):
+                key = f"{path}.{extra}" if path else extra
+                near = difflib.get_close_matches(extra, allowed, n=1, cutoff=0.5)
+                hint = f"; did you mean '{key[: len(key) - len(extra)]}{near[0]}'?" if near else ""
+                lines.append(f"key '{key}' is not a config key{hint} (allowed here: {', '.join(allowed)})")
+        elif err.validator == "required":
+            missing = err.message.split("'")[1] if "'" in err.message else err.message
+            key = f"{path}.{missing}" if path else missing
+            lines.append(f"key '{key}' is required")
+        else:
+            lines.append(f"key '{path or '<top level>'}': {err.message}")
+    return lines
+
+
+_apply_overrides(config, workflow.config_settings.config or {})
+_problems = config_problems(config, yaml.safe_load(Path(workflow.basedir, "workflow/schemas/config.schema.yaml").read_text()))
+if _problems:
+    raise ValueError("dualmp: the config is invalid:\n  " + "\n  ".join(_problems))
+
+
+class RunConfig:
+    """The path of this run's merged config, for `--config {params.config}`.
+
+    A params value, so the shell command names it (and `snakemake --lint` sees
+    no outside variable), but not a rerun trigger: Snakemake records only plain
+    values (str, numbers, containers) as params, and this object is none of
+    them.  The path changes with any config value; the values each rule
+    depends on are its other params (canon(...)), so a change reruns exactly
+    the jobs that use it.
+    """
+
+    def __init__(self, cfg):
+        text = json.dumps(cfg, sort_keys=True, indent=1) + "\n"
+        self.path = Path("logs/config") / f"{hashlib.sha256(text.encode()).hexdigest()[:16]}.json"
+        # every Snakemake process (this one, and each cluster job's) writes the same
+        # bytes; write-then-rename so a reader never sees half a file
+        if not (self.path.is_file() and self.path.read_text() == text):
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}")
+            tmp.write_text(text)
+            os.replace(tmp, self.path)
+
+    def __str__(self):
+        return str(self.path)
+
+
+RUN_CONFIG = RunConfig(config)
