@@ -59,3 +59,39 @@ def test_dagger_relabels_without_init_and_bad_dagger_config_are_named(tmp_path, 
     rc = main(["dagger", "--model", str(out), "--teacher", "cbf", "--instances", str(inst),
                "--config", *cfgs, str(bad), "--out", str(tmp_path / "d.parquet")])
     assert rc == 2 and "s1.dagger.replay" in capsys.readouterr().err
+
+
+def test_version_and_help_on_every_option(capsys):
+    import argparse
+
+    from dualmp import __version__
+    from dualmp.cli import build_parser
+
+    proc = subprocess.run([sys.executable, "-m", "dualmp.cli", "--version"], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"dualmp {__version__}"
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    undocumented = [f"{name} {a.option_strings or a.dest}" for name, sp in subs.choices.items()
+                    for a in sp._actions if not isinstance(a, argparse._HelpAction) and not a.help]
+    assert undocumented == []
+    assert {c.dest for c in subs._choices_actions} == set(subs.choices)  # every subcommand has help text
+    assert all(c.help for c in subs._choices_actions)
+
+
+def test_cli_start_up_does_not_load_the_heavy_libraries():
+    """Each Snakemake job is one CLI call: parsing arguments must not import pandas,
+    torch or CasADi (each step imports what it uses)."""
+    code = "import sys, dualmp.cli; dualmp.cli.build_parser(); print(sorted(m for m in ('pandas', 'torch', 'casadi', 'matplotlib') if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]"
+
+
+def test_an_s2_solve_does_not_import_torch(tmp_path, root):
+    cfgs = [str(root / "config/config.yaml"), str(root / "config/test.yaml")]
+    inst = tmp_path / "eval.parquet"
+    assert main(["instances", "--family", "LS", "--split", "eval", "--config", *cfgs, "--out", str(inst)]) == 0
+    code = ("import sys; from dualmp.cli import main; "
+            f"rc = main(['solve', '--instances', {str(inst)!r}, '--planner', 'CBF', '--index', '0', '--config', "
+            f"{cfgs[0]!r}, {cfgs[1]!r}, '--out', {str(tmp_path / 'r.parquet')!r}]); print(rc, 'torch' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.stdout.split() == ["0", "False"], proc.stderr[-2000:]

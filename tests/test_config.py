@@ -47,3 +47,70 @@ def test_unreadable_config_file(tmp_path):
         cfgmod.load(p)
     with pytest.raises(cfgmod.ConfigError, match="does not exist"):
         cfgmod.load(tmp_path / "none.yaml")
+
+
+def _props(*path):
+    node = cfgmod.schema()
+    for key in path:
+        node = node["properties"][key]
+    return set(node["properties"])
+
+
+def test_schema_lists_exactly_the_settings_the_code_takes():
+    """The strict schema checks at DAG build what only a job checked before; it must
+    list the dataclass fields and option keys the steps accept, no more, no fewer."""
+    from dataclasses import fields
+
+    from dualmp.learning.dagger import DaggerSettings
+    from dualmp.learning.losses import DEFAULT_WEIGHTS
+    from dualmp.learning.model import ModelConfig
+    from dualmp.learning.train import DEFAULT_TRAIN_CONFIG
+    from dualmp.planners.cbf import CBFSettings
+    from dualmp.planners.dual import DualSettings
+    from dualmp.planners.mpc import MPCSettings
+    from dualmp.solve import S1_PLANNER_KEYS
+
+    names = lambda cls: {f.name for f in fields(cls)}  # noqa: E731
+    assert _props("s2", "cbf") == names(CBFSettings)
+    assert _props("s2", "mpc") == names(MPCSettings) | {"solver"}
+    assert _props("s1", "train") == set(DEFAULT_TRAIN_CONFIG)
+    assert _props("s1", "train", "weights") == set(DEFAULT_WEIGHTS)
+    assert _props("s1", "train", "model") == names(ModelConfig)
+    assert _props("s1", "planner") == set(S1_PLANNER_KEYS)
+    assert _props("dual") == names(DualSettings)
+    assert names(DaggerSettings) | {"epochs", "lr", "rounds"} == _props("s1", "dagger")
+    assert names(DaggerSettings) | {"epochs", "lr", "blocks", "seed"} == _props("continual")
+
+
+def test_every_object_in_the_schema_is_closed():
+    """additionalProperties: false at every level, so no misspelt key slips through."""
+    root = cfgmod.schema()
+
+    def walk(node, where):
+        if isinstance(node, dict):
+            if node.get("type") == "object" or "properties" in node:
+                assert node.get("additionalProperties") is False, where
+            for k, v in node.items():
+                walk(v, f"{where}.{k}")
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                walk(v, f"{where}[{i}]")
+
+    walk(root, "<schema>")
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda c: c.__setitem__("famlies", ["LS"]), "key 'famlies' is not a config key; did you mean 'families'?"),
+        (lambda c: c["s2"]["mpc"].__setitem__("horizn", 3), "did you mean 's2.mpc.horizon'?"),
+        (lambda c: c["s1"]["train"].__setitem__("epocs", 3), "did you mean 's1.train.epochs'?"),
+        (lambda c: c["s2"]["cbf"].__setitem__("barrier", "box"), "key 's2.cbf.barrier'"),
+    ],
+)
+def test_cli_check_names_the_key_and_its_closest_spelling(paper_cfg, mutate, message):
+    c = copy.deepcopy(paper_cfg)
+    mutate(c)
+    with pytest.raises(cfgmod.ConfigError) as err:
+        cfgmod.validate(c)
+    assert message in str(err.value)
