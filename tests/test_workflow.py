@@ -20,6 +20,12 @@ def _copy_workflow(root, dest):
     shutil.copytree(root / "config", dest / "config")
 
 
+def _param_reruns(dry: str) -> set[str]:
+    """The rules of the dry-run jobs that rerun because their params changed."""
+    return {block.split("rule ", 1)[1].split(":", 1)[0] for block in dry.split("\n\n")
+            if "rule " in block and "Params have changed since last execution" in block}
+
+
 def _snake(cwd, *args, check=True):
     proc = subprocess.run(["snakemake", *args], cwd=cwd, capture_output=True, text=True)
     if check and proc.returncode != 0:
@@ -115,6 +121,14 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
+    # a --config override reruns exactly the steps that read the value: the S2 timeout
+    # is used by every solve, relabel and probe, not by instances or training
+    dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
+    assert _param_reruns(dry) == {"bootstrap_shard", "dagger_relabel", "evaluate_shard", "continual_relabel",
+                                  "continual_probe_stage"}, dry[-2000:]
+    assert "rule instance_set" not in dry
+    assert _param_reruns(_snake(tmp_path, "-n", "all", *cfgs, "--config", "s1={train: {lr: 0.002}}").stdout) == {
+        "train_base", "dagger_train", "continual_train"}
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
     before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
