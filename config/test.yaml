@@ -1,9 +1,10 @@
 # Tiny overlay on config/config.yaml for tests and CI:
 #   snakemake -j2 all --configfile config/test.yaml
 #   dualmp instances ... --config config/config.yaml config/test.yaml
-# One job per (family, teacher) and per (family, planner): with 3 instances a
-# shard saves nothing and each job costs a process start (the sharded gather
-# is tested with shards: 2 in tests/test_workflow.py).
+# One job per (family, teacher) and per (family, planner), and one
+# continual-learning block: with 3 instances a shard saves nothing and each job
+# costs a process start (1.5 CPU-s for torch alone).  tests/test_workflow.py
+# runs two shards and two blocks on top of this.
 splits:
   train: {count: 3, seed: 7}
   eval: {count: 3, seed: 8}
@@ -19,7 +20,7 @@ s1:
   dagger:
     epochs: 1
 continual:
-  blocks: 2
+  blocks: 1
   epochs: 1
 evaluate:
   shards: 1

@@ -69,8 +69,9 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     six planner rows, and every result file covering its eval instances exactly once."""
     _copy_workflow(root, tmp_path)
     over = tmp_path / "config/ci.yaml"
-    # two eval shards: the gather and the kill-one-shard restart below need them
-    over.write_text("families: [LS, BT]\nevaluate: {shards: 2}\n")
+    # two eval shards (the gather and the kill-one-shard restart below need them) and
+    # two continual-learning blocks (block 1 warm-starts from block 0)
+    over.write_text("families: [LS, BT]\nevaluate: {shards: 2}\ncontinual: {blocks: 2}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
     planners = ["NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm"]
     t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")
@@ -106,7 +107,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
                 if r.success:
                     assert verify(scs[r.instance_id], np.stack([t.x, t.y], axis=1)).success
     # continual learning: one probe row per (stage, probe instance), Table 4 and its figures
-    blocks = test_cfg["continual"]["blocks"]
+    blocks = 2  # config/ci.yaml
     for fam in ("LS", "BT"):
         n_probe = len(pd.read_parquet(tmp_path / f"data/instances/{fam}/probe.parquet"))
         for t in ("cbf", "mpc"):

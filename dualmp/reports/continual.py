@@ -13,16 +13,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from ..io import save_figure  # noqa: E402
-from ..scenario import read_table  # noqa: E402
-from .tables import _md_table, _tex_escape, _tex_table, _write, wilson_interval  # noqa: E402
+from ..io import save_figure
+from ..scenario import read_table
+from .tables import _md_table, _tex_escape, _tex_table, _write, wilson_interval
 
 PROBE_COLUMNS = ("stage", "instance_id", "family", "teacher", "success", "quality", "runtime_ms", "status")
 
@@ -93,6 +89,11 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -
 def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:
     """Figs. CL from ``table4``'s rows: S1 success and mean Q of its successes against
     the stage, one panel per family, one curve per teacher."""
+    import matplotlib  # here, not at the top: probe-gather jobs need no plotting
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fams = list(dict.fromkeys(t4["family"]))

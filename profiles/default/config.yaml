@@ -13,3 +13,7 @@ printshellcmds: false
 keep-going: false
 show-failed-logs: true     # print a failed job's log instead of pointing to it
 latency-wait: 5
+# Snakemake's ILP scheduler starts a CBC solver at every job selection (about
+# 0.5 CPU-s each, hundreds of times in a run); with no temp files and one-thread
+# jobs the greedy scheduler picks the same jobs for a fraction of that.
+scheduler: greedy
