@@ -13,6 +13,14 @@ from dualmp.scenario import Scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def one_thread():
+    """One torch/BLAS thread, as the workflow's jobs run (the library sets none itself)."""
+    from dualmp.torch_setup import set_threads
+
+    set_threads(1)
+
+
 @pytest.fixture(scope="session")
 def root() -> Path:
     return ROOT

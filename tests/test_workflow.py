@@ -18,6 +18,7 @@ def _copy_workflow(root, dest):
     shutil.copy(root / "Snakefile", dest / "Snakefile")
     shutil.copytree(root / "workflow", dest / "workflow")
     shutil.copytree(root / "config", dest / "config")
+    shutil.copytree(root / "profiles", dest / "profiles")  # profiles/default: what a user's run reads
 
 
 def _param_reruns(dry: str) -> set[str]:
