@@ -1,6 +1,7 @@
 """End-to-end: the Snakemake workflow on config/test.yaml in a temporary directory."""
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -22,9 +23,17 @@ def _copy_workflow(root, dest):
 
 
 def _param_reruns(dry: str) -> set[str]:
-    """The rules of the dry-run jobs that rerun because their params changed."""
-    return {block.split("rule ", 1)[1].split(":", 1)[0] for block in dry.split("\n\n")
-            if "rule " in block and "Params have changed since last execution" in block}
+    """The rules a dry run reruns because their params changed (Snakemake's summary; a
+    job downstream of a rerun is listed under "input files updated" instead)."""
+    head = "params have changed since last execution:\n"
+    if head not in dry:
+        return set()
+    return {r.strip() for r in dry.split(head, 1)[1].split("\n", 1)[0].split(",")}
+
+
+def _jobs(dry: str, rule: str) -> list[str]:
+    """The wildcards lines of a dry run's jobs of one rule."""
+    return re.findall(rf"rule {rule}:\n(?:.*\n)*?\s*wildcards: ([^\n]*)", dry)
 
 
 def _snake(cwd, *args, check=True):
@@ -123,14 +132,17 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
-    # a --config override reruns exactly the steps that read the value: the S2 timeout
-    # is used by every solve, relabel and probe, not by instances or training
+    # a --config override reruns exactly the steps that read the value (and what follows
+    # them): the metacognitive controller's threshold only the DMP evaluations ...
+    dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "dual={threshold: 0.9}").stdout
+    assert _param_reruns(dry) == {"evaluate_shard"}, dry[-2000:]
+    evals = _jobs(dry, "evaluate_shard")
+    assert len(evals) == 2 * 3 * 2 and all("planner=DMP-" in w for w in evals), evals
+    assert not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
+    # ... the S2 timeout every solve from the bootstrap on, never the instance sets
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
-    assert _param_reruns(dry) == {"bootstrap_shard", "dagger_relabel", "evaluate_shard", "continual_relabel",
-                                  "continual_probe_stage"}, dry[-2000:]
-    assert "rule instance_set" not in dry
-    assert _param_reruns(_snake(tmp_path, "-n", "all", *cfgs, "--config", "s1={train: {lr: 0.002}}").stdout) == {
-        "train_base", "dagger_train", "continual_train"}
+    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard"}, dry[-2000:]
+    assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == 2 * 6 * 2
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
     before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")

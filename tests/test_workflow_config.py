@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 
@@ -113,14 +114,16 @@ def test_slurm_profile_dry_run_sizes_every_heavy_job(wf):
     cluster job has memory, runtime and cpus (its threads); the small rules are local."""
     pytest.importorskip("snakemake_executor_plugin_slurm")
     proc = _snake(wf, "-n", "all", "--workflow-profile", "profiles/slurm", "--configfile", "config/test.yaml")
-    jobs = [b for b in proc.stdout.split("\n\n") if "rule " in b and "resources:" in b]
-    assert jobs
-    local = {"demos", "gather_eval", "continual_probe", "table4", "tables", "family_figure"}
-    heavy = [b for b in jobs if b.split("rule ")[1].split(":")[0] not in local]
-    assert len(heavy) > 100
-    for block in heavy:
-        res = block.split("resources:")[1].split("\n")[0]
-        assert "mem_mb=" in res and "runtime=" in res and "cpus_per_task=1" in res, block
+    jobs = re.findall(r"rule (\w+):\n(?:.*\n)*?\s*resources: ([^\n]*)", proc.stdout)
+    local = {"demos", "gather_eval", "continual_probe", "table4", "tables", "family_figure", "all"}
+    heavy = [(rule, res) for rule, res in jobs if rule not in local]
+    stats = proc.stdout.split("Job stats:", 1)[1].split("total", 1)[0]
+    counts = {m[0]: int(m[1]) for m in re.findall(r"^(\w+)\s+(\d+)$", stats, re.M)}
+    assert len(heavy) == sum(n for rule, n in counts.items() if rule not in local) > 100  # each one listed
+    for rule, res in heavy:
+        assert re.search(r"mem_mb=\d+", res) and re.search(r"runtime=\d+", res), (rule, res)
+        assert "cpus_per_task=1" in res, (rule, res)  # the rule's threads
+    assert "Group job instances" in proc.stdout  # the instance sets go to the cluster in groups
 
 
 def test_profiles_parse(root):
