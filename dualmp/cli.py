@@ -6,8 +6,13 @@ import sys
 import time
 from pathlib import Path
 
+from . import __version__
 from . import config as cfgmod
-from .scenario import InstanceFileError
+from .io import CorruptFileError
+
+# Heavy libraries (pandas, torch, CasADi, matplotlib) are imported inside the
+# subcommands that need them: each Snakemake job is one CLI call, so start-up
+# time is paid once per job.
 
 
 SINGLE_SYSTEMS = ("NN", "CBF", "MPC")  # one system with the config's defaults, when not a registry name
@@ -85,13 +90,9 @@ def _load_scenarios(path: str, index: int | None, shard_spec: str | None, robot:
 
 def _write_parquet(df, path: str) -> None:
     """Write atomically: a killed job leaves no half-written file behind."""
-    import os
+    from .io import write_parquet
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    df.to_parquet(tmp, index=False, engine="pyarrow", compression="zstd")
-    os.replace(tmp, path)
+    write_parquet(df, path)
 
 
 def _build_planner(name: str, cfg: dict, model: str | None):
@@ -115,10 +116,11 @@ def _build_planner(name: str, cfg: dict, model: str | None):
 
 
 def cmd_solve(a: argparse.Namespace) -> None:
-    from .solve import solve_batch
-    from .torch_setup import single_thread
+    from .torch_setup import set_threads
 
-    single_thread()
+    set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
+    from .solve import solve_batch
+
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
     planner, config_hash = _build_planner(a.planner, cfg, a.model)
@@ -201,11 +203,12 @@ def cmd_train(a: argparse.Namespace) -> None:
     import pandas as pd
 
     from .learning.demos import DEMO_COLUMNS
+    from .torch_setup import set_threads
+
+    set_threads(a.threads)
     from .learning.train import save_checkpoint, train_model
     from .scenario import read_instances, read_table
-    from .torch_setup import single_thread
 
-    single_thread()
     cfg = cfgmod.load(a.config)
     demos = read_table(a.demos, DEMO_COLUMNS, "demonstration")
     if demos.empty:
@@ -255,11 +258,12 @@ def _dagger_section(cfg: dict, name: str) -> dict:
 
 def cmd_dagger(a: argparse.Namespace) -> None:
     """S1 on every instance; S2 relabels on the rejected ones (learning/dagger.py)."""
+    from .torch_setup import set_threads
+
+    set_threads(a.threads)
     from .learning.dagger import DaggerSettings, collect
     from .solve import make_planner
-    from .torch_setup import single_thread
 
-    single_thread()
     cfg = cfgmod.load(a.config)
     timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
     scenarios = _load_scenarios(a.instances, None, a.shard)
@@ -454,7 +458,7 @@ def cmd_html_table(a: argparse.Namespace) -> None:
 def cmd_bench(a: argparse.Namespace) -> None:
     from .torch_setup import single_thread
 
-    single_thread()
+    single_thread()  # benchmarks: one thread, timings comparable across runs
     cfg = cfgmod.load(a.config)
     a.out = a.out or f"reports/bench/{a.what}.md"
     if a.what == "s2":
@@ -483,24 +487,31 @@ TEACHER_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}
 BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
 
 
+CONFIG_HELP = "config file(s) (YAML or JSON), later ones overlay earlier ones"
+THREADS_HELP = "torch and BLAS threads (default: $OMP_NUM_THREADS, which Snakemake sets to the job's threads, else 1)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dualmp", description=__doc__)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("instances", help="generate one (family, split) instance set as Parquet, or convert your own scenario files")
-    s.add_argument("--family", help="required unless --from (then the family column, default 'custom')")
-    s.add_argument("--split", help="required unless --from (then the split column, default 'eval')")
-    s.add_argument("--config", nargs="+", help="config file(s), later ones overlay earlier (with --from: the robot defaults)")
+    s.add_argument("--family", help="benchmark family: LS, DC, SW, MB, LSM or BT; required unless --from "
+                                    "(then the family column, default 'custom')")
+    s.add_argument("--split", help="train, eval or probe (its count and seed come from the config); required "
+                                   "unless --from (then the split column, default 'eval')")
+    s.add_argument("--config", nargs="+", help=CONFIG_HELP + " (with --from: the robot defaults)")
     s.add_argument("--from", dest="from_files", nargs="+", metavar="FILE",
                    help="hand-written scenario files (YAML/JSON, README 'Your own scenarios') to convert")
-    s.add_argument("--out", required=True)
+    s.add_argument("--out", required=True, help="instance set Parquet to write")
     s.set_defaults(func=cmd_instances)
 
     s = sub.add_parser("show", help="draw one instance (workspace, obstacles, drift, reference route), "
                                     "optionally with the evaluated trajectories of some planners")
-    s.add_argument("--instances", required=True)
-    s.add_argument("--index", type=int, default=0)
-    s.add_argument("--out", required=True, help="PNG, 1050 x 750 pixels")
+    s.add_argument("--instances", required=True, help="instance set Parquet or a YAML/JSON scenario file")
+    s.add_argument("--index", type=int, default=0, help="row of the instance to draw (default 0)")
+    s.add_argument("--out", required=True, help="PNG to write, 1050 x 750 pixels")
     s.add_argument("--results-dir", help="evaluation results, e.g. data/results (needed with --planners)")
     s.add_argument("--trajectories-dir", help="default: the results dir's sibling 'trajectories'")
     s.add_argument("--planners", nargs="+", help="overlay these planners' trajectories, e.g. MPC DMP-MPC")
@@ -516,80 +527,83 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
     s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.add_argument("--out", required=True, help="results Parquet")
     s.add_argument("--trajectories", help="trajectories Parquet")
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("gather", help="join evaluation shards into one file per (family, planner)")
     s.add_argument("--instances", required=True, help="the instance file the shards cover")
-    s.add_argument("--results", nargs="+", required=True)
-    s.add_argument("--out", required=True)
-    s.add_argument("--trajectories", nargs="+")
-    s.add_argument("--trajectories-out")
+    s.add_argument("--results", nargs="+", required=True, help="result shards (dualmp solve --out)")
+    s.add_argument("--out", required=True, help="gathered results Parquet, in instance order")
+    s.add_argument("--trajectories", nargs="+", help="trajectory shards (dualmp solve --trajectories)")
+    s.add_argument("--trajectories-out", help="gathered trajectories Parquet")
     s.set_defaults(func=cmd_gather)
 
     s = sub.add_parser("tables", help="Tables 1, 2, 3, 5, the ablation (Markdown, CSV, LaTeX) and the comparison "
                                       "with the paper")
-    s.add_argument("--results-dir", default="data/results")
-    s.add_argument("--config", nargs="+", required=True, help="config file(s): the configuration registry")
-    s.add_argument("--families", nargs="+", required=True)
+    s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the configuration registry")
+    s.add_argument("--families", nargs="+", required=True, help="families to tabulate, in order")
     s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
-    s.add_argument("--out", default="reports/tables")
+    s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_tables)
 
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
-    s.add_argument("--family", required=True)
-    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"])
-    s.add_argument("--results", nargs="+", required=True)
-    s.add_argument("--trajectories", nargs="+", required=True)
-    s.add_argument("--out", required=True)
+    s.add_argument("--family", required=True, help="the family the results belong to")
+    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"], help="the S2 teacher that solved them")
+    s.add_argument("--results", nargs="+", required=True, help="result shards of the teacher on the train split")
+    s.add_argument("--trajectories", nargs="+", required=True, help="the matching trajectory shards")
+    s.add_argument("--out", required=True, help="demonstrations Parquet (one row per state-control pair)")
     s.set_defaults(func=cmd_demos)
 
     s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations (or fine-tune one: a DAgger round)")
-    s.add_argument("--demos", required=True)
+    s.add_argument("--demos", required=True, help="demonstrations Parquet (dualmp demos)")
     s.add_argument("--instances", required=True, nargs="+",
                    help="the instance file(s) the demonstrations and relabels were solved on")
-    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
     s.add_argument("--out", required=True, help="checkpoint (.pt)")
     s.add_argument("--log-csv", help="per-epoch loss terms")
     s.add_argument("--init", help="fine-tune this checkpoint (a DAgger round; epochs and lr from s1.dagger)")
     s.add_argument("--dagger", nargs="+", help="DAgger relabel files (dualmp dagger) mixed with the demonstrations")
     s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
                    help="with --init: the config section of the epochs, lr and replay share")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("dagger", help="roll S1 out and relabel its rejected rollouts with the S2 teacher")
     s.add_argument("--model", required=True, help="the S1 checkpoint to roll out")
-    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
-    s.add_argument("--instances", required=True)
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS), help="the S2 teacher that relabels")
+    s.add_argument("--instances", required=True, help="instance set Parquet")
     s.add_argument("--shard", help="k/n: every n-th instance from k")
-    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
     s.add_argument("--out", required=True, help="relabel rows Parquet (demonstration columns + traj_id)")
     s.add_argument("--summary", help="one row per instance: S1 outcome and relabel counts")
     s.add_argument("--section", default="s1.dagger", choices=["s1.dagger", "continual"],
                    help="the config section of the relabel settings (and, with --block, of blocks and seed)")
     s.add_argument("--block", type=int, help="continual learning: relabel only this block (0-based) of the instances")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.set_defaults(func=cmd_dagger)
 
     s = sub.add_parser("probe-gather", help="continual learning: one (family, teacher)'s probe results per stage")
-    s.add_argument("--family", required=True)
-    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS))
+    s.add_argument("--family", required=True, help="the family of the probe results")
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS), help="the teacher of the S1 stages")
     s.add_argument("--stage", nargs="+", required=True, help="STAGE=FILE, e.g. Base=probe_Base.parquet, in order")
-    s.add_argument("--out", required=True)
+    s.add_argument("--out", required=True, help="probe Parquet (one row per stage x probe instance)")
     s.set_defaults(func=cmd_probe_gather)
 
     s = sub.add_parser("table4", help="Table 4 (continual learning) and its figures from probe.parquet files")
-    s.add_argument("--probes", nargs="+", required=True)
-    s.add_argument("--blocks", type=int, required=True)
-    s.add_argument("--out", default="reports/tables")
-    s.add_argument("--figures", default="reports/figures")
+    s.add_argument("--probes", nargs="+", required=True, help="probe files (dualmp probe-gather), one per (family, teacher)")
+    s.add_argument("--blocks", type=int, required=True, help="continual-learning blocks (stages Base, B0 ... B{blocks-1})")
+    s.add_argument("--out", default="reports/tables", help="directory of table4.{md,csv,tex} (default reports/tables)")
+    s.add_argument("--figures", default="reports/figures", help="directory of the CL figures (default reports/figures)")
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover", "robust"])
-    s.add_argument("--config", nargs="+", default=["config/config.yaml"])
-    s.add_argument("--instances-dir", default="data/instances")
-    s.add_argument("--families", nargs="+")
+    s.add_argument("what", choices=["s2", "s1", "handover", "robust"], help="which benchmark")
+    s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
+    s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
+    s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
     s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.tight.robust_set)")
     s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
@@ -601,18 +615,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
-    s.add_argument("--timeout", type=float, default=60.0)
+    s.add_argument("--timeout", type=float, default=60.0, help="wall-clock seconds per instance (default 60)")
     s.add_argument("--models-dir", default="data/models", help="s1: base models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)
 
     def runs_args(s, many: bool = False) -> None:
-        s.add_argument("--instances", required=True, nargs="+" if many else None)
+        s.add_argument("--instances", required=True, nargs="+" if many else None,
+                       help="eval instance set(s) Parquet" if many else "eval instance set Parquet")
         s.add_argument("--index", type=int, default=0, help="taken modulo the number of instances")
-        s.add_argument("--results-dir", default="data/results")
-        s.add_argument("--trajectories-dir")
-        s.add_argument("--planners", nargs="+", required=True)
+        s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+        s.add_argument("--trajectories-dir", help="default: the results dir's sibling 'trajectories'")
+        s.add_argument("--planners", nargs="+", required=True, help="configurations whose trajectories are drawn")
         s.add_argument("--out", required=True, help="PNG (a PDF is written beside it)")
 
     s = sub.add_parser("family-figure", help="one family's instance with its planners' trajectories")
@@ -628,31 +643,31 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, hlp in (("charts", cmd_charts, "charts of Tables 2 and 3 (success, runtime) with CIs"),
                             ("qcomponents", cmd_qcomponents, "mean eta_path, eta_smooth, eta_clear and Q with CIs")):
         s = sub.add_parser(name, help=hlp)
-        s.add_argument("--results-dir", default="data/results")
-        s.add_argument("--config", nargs="+", required=True, help="config file(s): the configuration registry")
-        s.add_argument("--families", nargs="+", required=True)
+        s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+        s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the configuration registry")
+        s.add_argument("--families", nargs="+", required=True, help="families to tabulate, in order")
         s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
         s.add_argument("--out", required=True, help="charts: the PNG; qcomponents: the table directory")
         s.set_defaults(func=func)
 
     s = sub.add_parser("compute", help="compute table from the rules' benchmark files, with the machine")
-    s.add_argument("--benchmarks", default="benchmarks")
-    s.add_argument("--config", nargs="+", required=True)
-    s.add_argument("--planners", nargs="+", required=True)
-    s.add_argument("--out", default="reports/tables")
+    s.add_argument("--benchmarks", default="benchmarks", help="the rules' benchmark: directory (default benchmarks)")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
+    s.add_argument("--planners", nargs="+", required=True, help="configurations to list, in row order")
+    s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_compute)
 
     s = sub.add_parser("hyper", help="hyperparameter tables from the config and the S1 checkpoints")
-    s.add_argument("--config", nargs="+", required=True)
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
     s.add_argument("--base", required=True, help="a base S1 checkpoint")
     s.add_argument("--dagger", help="a DAgger-round checkpoint")
     s.add_argument("--continual", help="a continual-learning block checkpoint")
-    s.add_argument("--out", default="reports/tables")
+    s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_hyper)
 
     s = sub.add_parser("html-table", help="a table's Markdown file as an HTML page (for the Snakemake report)")
-    s.add_argument("--md", required=True)
-    s.add_argument("--out", required=True)
+    s.add_argument("--md", required=True, help="a table's Markdown file")
+    s.add_argument("--out", required=True, help="HTML page to write")
     s.set_defaults(func=cmd_html_table)
     return p
 
@@ -669,12 +684,22 @@ def _configure_logging() -> None:
         root.setLevel(logging.INFO)
 
 
+def _user_errors() -> tuple[type[Exception], ...]:
+    """The failures reported as one line (bad input, not a bug); InstanceFileError only
+    if its module was loaded (importing it would pull in pandas for every command)."""
+    errs: tuple[type[Exception], ...] = (CLIError, cfgmod.ConfigError, CorruptFileError)
+    scenario = sys.modules.get(f"{__package__}.scenario")
+    return errs + ((scenario.InstanceFileError,) if scenario else ())
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging()
     try:
         args.func(args)
-    except (CLIError, cfgmod.ConfigError, InstanceFileError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, _user_errors()):
+            raise
         print(f"dualmp {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0

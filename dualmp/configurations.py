@@ -20,6 +20,7 @@ entry, or drops one by setting it to null.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
+import difflib
 import hashlib
 import json
 import re
@@ -133,7 +134,9 @@ def _fail(name: str, key: str, msg: str) -> ConfigurationError:
 def _unknown(name: str, where: str, got: Mapping, known: set) -> None:
     bad = sorted(set(got) - known)
     if bad:
-        raise _fail(name, f"{where}{bad[0]}", f"unknown field (known: {', '.join(sorted(known))})")
+        near = difflib.get_close_matches(bad[0], sorted(known), n=1, cutoff=0.5)
+        hint = f"; did you mean '{where}{near[0]}'?" if near else ""
+        raise _fail(name, f"{where}{bad[0]}", f"unknown field{hint} (known: {', '.join(sorted(known))})")
 
 
 def _dual_settings(name: str, values: Mapping) -> dict:

@@ -17,7 +17,9 @@ def bench(root, rel, s, cpu, rss):
 
 @pytest.fixture()
 def run(tmp_path, test_cfg):
-    cfg = {**test_cfg, "families": ["LS", "BT"]}  # eval shards 2, bootstrap shards 2, 1 DAgger round, 2 blocks
+    # eval shards 2, bootstrap shards 2, 1 DAgger round, 2 blocks
+    cfg = {**test_cfg, "families": ["LS", "BT"], "evaluate": {**test_cfg["evaluate"], "shards": 2},
+           "s2": {**test_cfg["s2"], "bootstrap_shards": 2}, "continual": {**test_cfg["continual"], "blocks": 2}}
     b = tmp_path / "benchmarks"
     bench(b, "instances/LS/train.tsv", 1.0, 0.5, 100)
     bench(b, "instances/BT/eval.tsv", 2.0, 1.5, 120)
@@ -68,7 +70,7 @@ def test_stages_are_summed_and_stale_files_ignored(run, tmp_path):
 
 
 def test_classify_and_machine(test_cfg):
-    cfg = {**test_cfg, "families": ["LS"]}
+    cfg = {**test_cfg, "families": ["LS"], "evaluate": {**test_cfg["evaluate"], "shards": 2}}
     assert classify("eval/LS/DMP-MPC/shard_1.tsv", cfg, ["DMP-MPC"]).stage == "evaluation: DMP-MPC"
     assert classify("eval/LS/DMP-MPC/shard_2.tsv", cfg, ["DMP-MPC"]) is None
     assert classify("reports/whatever.tsv", cfg, []) is None

@@ -131,3 +131,10 @@ def test_cli_solve_rejects_an_unknown_configuration(tmp_path, root, capsys):
                str(root / "config/config.yaml"), "--out", str(tmp_path / "r.parquet")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "'DMP-NOPE'" in err[0] and "DMP-MPC-paper" in err[0]
+
+
+def test_a_misspelt_field_gets_its_closest_spelling(paper_cfg):
+    entry = {"label": "X", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"},
+             "mc": {"mode": "mc", "warm": False, "handover": "interleave", "repair_stepz": 3}}
+    with pytest.raises(ConfigurationError, match="did you mean 'mc.repair_steps'"):
+        registry(_with(paper_cfg, "MY-ARM", entry))

@@ -19,6 +19,21 @@ def _copy_workflow(root, dest):
     shutil.copy(root / "Snakefile", dest / "Snakefile")
     shutil.copytree(root / "workflow", dest / "workflow")
     shutil.copytree(root / "config", dest / "config")
+    shutil.copytree(root / "profiles", dest / "profiles")  # profiles/default: what a user's run reads
+
+
+def _param_reruns(dry: str) -> set[str]:
+    """The rules a dry run reruns because their params changed (Snakemake's summary; a
+    job downstream of a rerun is listed under "input files updated" instead)."""
+    head = "params have changed since last execution:\n"
+    if head not in dry:
+        return set()
+    return {r.strip() for r in dry.split(head, 1)[1].split("\n", 1)[0].split(",")}
+
+
+def _jobs(dry: str, rule: str) -> list[str]:
+    """The wildcards lines of a dry run's jobs of one rule."""
+    return re.findall(rf"rule {rule}:\n(?:.*\n)*?\s*wildcards: ([^\n]*)", dry)
 
 
 def _snake(cwd, *args, check=True):
@@ -82,7 +97,10 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
 
     _copy_workflow(root, tmp_path)
     over = tmp_path / "config/ci.yaml"
-    over.write_text("families: [LS, BT]\ns2: {bootstrap_shards: 1}\n"
+    # two eval shards (the gather and the kill-one-shard restart below need them), two
+    # continual-learning blocks (block 1 warm-starts from block 0), and a configuration
+    # that exists only in this overlay
+    over.write_text("families: [LS, BT]\nevaluate: {shards: 2}\ncontinual: {blocks: 2}\n"
                     "configurations:\n  CI-ONLY:\n    label: CBF (overlay only)\n    s2: {planner: cbf, settings: "
                     "{margin: 0.15}}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
@@ -129,7 +147,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
                 if r.success:
                     assert verify(scs[r.instance_id], np.stack([t.x, t.y], axis=1)).success
     # continual learning: one probe row per (stage, probe instance), Table 4 and its figures
-    blocks = test_cfg["continual"]["blocks"]
+    blocks = 2  # config/ci.yaml
     for fam in ("LS", "BT"):
         n_probe = len(pd.read_parquet(tmp_path / f"data/instances/{fam}/probe.parquet"))
         for t in ("cbf", "mpc"):
@@ -145,6 +163,17 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
+    # a --config override reruns exactly the steps that read the value (and what follows
+    # them): the metacognitive controller's threshold only the DMP evaluations ...
+    dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "dual={threshold: 0.9}").stdout
+    assert _param_reruns(dry) == {"evaluate_shard"}, dry[-2000:]
+    evals = _jobs(dry, "evaluate_shard")
+    assert len(evals) == 2 * 3 * 2 and all("planner=DMP-" in w for w in evals), evals
+    assert not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
+    # ... the S2 timeout every solve from the bootstrap on, never the instance sets
+    dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
+    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard"}, dry[-2000:]
+    assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == 2 * 6 * 2
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
     before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")

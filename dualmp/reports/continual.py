@@ -13,16 +13,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from ..scenario import read_table  # noqa: E402
-from .tables import (_mean_difference, _md_table, _tex_escape, _tex_table, _write, paired_bootstrap,  # noqa: E402
-                     wilson_interval)
+from ..io import write_text
+from ..scenario import read_table
+from .tables import _mean_difference, _md_table, _tex_escape, _tex_table, _write, paired_bootstrap, wilson_interval
 
 PROBE_COLUMNS = ("stage", "instance_id", "family", "teacher", "success", "quality", "runtime_ms", "status")
 
@@ -161,8 +157,6 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path, m
                "on (macro: families resampled independently); an interval that excludes 0 says the teachers "
                "differ.\n")
         p = out_dir / "table4_teachers.csv"
-        from .tables import write_text
-
         write_text(p, teachers.to_csv(index=False))
         paths.append(p)
     tex = _tex_table("Continual learning: " + note, header,
@@ -179,7 +173,8 @@ def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path)
     ΔQ under the panels (it publishes no per-stage Q)."""
     import math
 
-    from .figures import save_figure
+    # here, not at the top: probe-gather jobs need no plotting (.figures sets the Agg backend)
+    from .figures import plt, save_figure
     from .paper_values import PAPER_TABLE4_DELTA_Q, PAPER_TABLE4_SUCCESS
 
     out_dir = Path(out_dir)

@@ -22,6 +22,7 @@ from matplotlib.patches import Circle, FancyBboxPatch, Rectangle  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..dynamics import drift_np  # noqa: E402
+from ..io import atomic_path  # noqa: E402
 from ..routing import reference_route  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 
@@ -68,9 +69,8 @@ def save_figure(fig, out: str | Path, dpi: int = SHOW_DPI, pdf: bool = False) ->
     out.parent.mkdir(parents=True, exist_ok=True)
     paths = [out] + ([out.with_suffix(".pdf")] if pdf and out.suffix != ".pdf" else [])
     for p in paths:
-        tmp = p.with_name(f".{p.stem}.tmp{os.getpid()}{p.suffix}")
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, p)
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=dpi)
     return paths
 
 

@@ -12,7 +12,7 @@ import html
 import re
 from pathlib import Path
 
-from .tables import write_text
+from ..io import write_text
 
 STYLE = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; font-size: 13px; margin: 1em; color: #222; }

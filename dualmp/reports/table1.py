@@ -14,7 +14,8 @@ from pathlib import Path
 import pandas as pd
 
 from ..configurations import Configuration
-from .tables import _md_table, _tex_escape, _tex_table, _write, write_text
+from ..io import write_text
+from .tables import _md_table, _tex_escape, _tex_table, _write
 
 
 def describe(c: Configuration) -> dict[str, str]:

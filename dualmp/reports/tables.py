@@ -37,13 +37,13 @@ import math
 from pathlib import Path
 from statistics import NormalDist
 from typing import Callable, Iterable, Sequence
-import os
 import warnings
 
 import numpy as np
 import pandas as pd
 
 from ..configurations import Configuration, cold_partner, s2_partner
+from ..io import write_csv, write_text
 
 N_BOOT = 2000
 SEED = 20240607
@@ -464,19 +464,10 @@ CI_NOTE = ("Brackets: 95 % CI (Wilson for a family's success rate and counts; pe
            f"{N_BOOT} resamples, seed {SEED}, for means and P90s; stratified by family for macro-averages).")
 
 
-def write_text(path: Path, text: str) -> None:
-    """Write atomically (a temporary file, then a rename): a killed job leaves no half table."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _write(out_dir: Path, stem: str, md: str, csv: pd.DataFrame, tex: str) -> list[Path]:
     paths = [out_dir / f"{stem}.md", out_dir / f"{stem}.csv", out_dir / f"{stem}.tex"]
-    write_text(paths[0], md)
-    write_text(paths[1], csv.to_csv(index=False))
+    write_text(paths[0], md)  # atomic writes: a killed job leaves no half table
+    write_csv(csv, paths[1])
     write_text(paths[2], tex)
     return paths
 

@@ -1,4 +1,7 @@
-# Shared helpers: config-driven wildcards and the config files handed to the CLI.
+# Shared helpers: config-driven wildcards.  The steps read the run's merged
+# config from RUN_CONFIG (config.smk): `--config {params.config}` in each rule;
+# the config *values* a rule depends on are its other params (canon(...)), the
+# rerun triggers, so exactly the affected jobs rerun.
 import json
 import re
 from pathlib import Path
@@ -12,25 +15,6 @@ try:  # the configuration registry, resolved and checked at DAG build
     REGISTRY = registry(config)
 except ConfigurationError as exc:
     raise ValueError(f"dualmp: {exc}") from None
-
-# Lint note: the shell commands use CONFIGFILES directly, not through params:,
-# on purpose. A params: value is a rerun trigger, and the *names* of the config
-# files do not change any result; the config *values* each rule depends on are
-# passed as params: (canon(...)) instead, so exactly the affected jobs rerun.
-#
-# The CLI reads the same config files Snakemake merged (config.yaml first,
-# then any --configfile overlay), so each step also runs by hand.
-# Snakemake lists --configfile overlays before the Snakefile's own file, so
-# put config/config.yaml first to keep the merge order.  Command-line
-# `--config key=value` overrides do not reach the CLI: use an overlay file.
-_BASE = Path("config/config.yaml").resolve()
-_OVERLAYS = [str(p) for p in workflow.configfiles if Path(p).resolve() != _BASE]
-CONFIGFILES = " ".join(["config/config.yaml"] + _OVERLAYS)
-if workflow.config_settings.config:
-    raise ValueError(
-        "dualmp: `--config key=value` overrides are not passed to the pipeline steps; "
-        "put them in an overlay file and use `--configfile FILE` instead"
-    )
 
 
 wildcard_constraints:
@@ -53,3 +37,39 @@ def s1_model(w):
     """The S1 checkpoint a configuration evaluates (its registry entry's teacher and stage)."""
     path = REGISTRY[w.planner].model_path(w.family)
     return [] if path is None else [path]
+
+
+# Helpers of the stage files (kept here: `snakemake --lint` wants rules and
+# functions in separate files).
+def _dagger_cfg():
+    """The relabel and fine-tuning settings (not `rounds`: adding a round must not redo the earlier ones)."""
+    return canon({k: v for k, v in config["s1"].get("dagger", {}).items() if k != "rounds"})
+
+
+def _cl_cfg():
+    return canon(config["continual"])
+
+
+def cl_model(family, teacher, stage):
+    """The checkpoint of a continual-learning stage (Base: the bootstrap model)."""
+    if stage == "Base":
+        return f"data/models/{family}/{teacher}/base.pt"
+    return f"data/continual/{family}/{teacher}/block{int(stage[1:])}.pt"
+
+
+def family_files(fam):
+    """Everything one family needs up to its results (the family_{fam} targets)."""
+    return [
+        *expand("data/instances/{family}/{split}.parquet", family=[fam], split=SPLITS),
+        *expand("data/demos/{family}/{teacher}.parquet", family=[fam], teacher=TEACHERS),
+        *expand("data/models/{family}/{teacher}/base.pt", family=[fam], teacher=TEACHERS),
+        *expand("data/results/{family}/{planner}.parquet", family=[fam], planner=PLANNERS),
+    ]
+
+
+def index_note(index):
+    """How a configured eval index maps onto this run's eval set (for the captions)."""
+    n = int(config["splits"]["eval"]["count"])
+    if index < n:
+        return f"eval index {index}"
+    return f"eval index {index} was configured, but this run has {n} eval instances: index {index} mod {n} = {index % n} is shown"

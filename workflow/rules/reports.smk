@@ -19,14 +19,6 @@ wildcard_constraints:
     qidx=r"\d+",
 
 
-def index_note(index):
-    """How a configured eval index maps onto this run's eval set (for the captions)."""
-    if index < N_EVAL:
-        return f"eval index {index}"
-    return (f"eval index {index} was configured, but this run has {N_EVAL} eval instances: "
-            f"index {index} mod {N_EVAL} = {index % N_EVAL} is shown")
-
-
 rule family_figure:
     input:
         instances="data/instances/{family}/eval.parquet",
@@ -40,6 +32,12 @@ rule family_figure:
         index=FAMILY_INDEX,
         note=index_note(FAMILY_INDEX),
         planners=" ".join(FAMILY_PLANNERS),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/figures/families/{family}.log",
     shell:
@@ -60,6 +58,12 @@ rule families_figure:
         index=FAMILY_INDEX,
         note=index_note(FAMILY_INDEX),
         planners=" ".join(FAMILY_PLANNERS),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/figures/families.log",
     shell:
@@ -86,6 +90,12 @@ rule quality_visuals:
     params:
         planners=" ".join(QUALITY_PLANNERS),
         note=lambda w: index_note(int(w.qidx)),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/figures/quality_visuals_{family}_{qidx}.log",
     shell:
@@ -102,12 +112,19 @@ rule charts:
         pdf="reports/figures/success_runtime.pdf",
         csv="reports/figures/success_runtime.csv",
     params:
+        config=RUN_CONFIG,
         families=" ".join(FAMILIES),
         planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/charts.log",
     shell:
-        "dualmp charts --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "dualmp charts --results-dir data/results --families {params.families} --config {params.config} "
         "--out {output.png} > {log} 2>&1"
 
 
@@ -117,12 +134,19 @@ rule qcomponents:
     output:
         expand("reports/tables/qcomponents.{ext}", ext=["md", "csv", "tex"]),
     params:
+        config=RUN_CONFIG,
         families=" ".join(FAMILIES),
         planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/qcomponents.log",
     shell:
-        "dualmp qcomponents --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "dualmp qcomponents --results-dir data/results --families {params.families} --config {params.config} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -134,13 +158,20 @@ rule hyper_tables:
     output:
         expand("reports/tables/{table}.{ext}", table=["hyper_s1", "hyper_settings"], ext=["md", "csv", "tex"]),
     params:
+        config=RUN_CONFIG,
         dagger=lambda w, input: f"--dagger {input.dagger[0]}" if input.dagger else "",
         # rerun triggers: every config section the tables print
         cfg=canon({k: config[k] for k in ("splits", "robot", "s1", "s2", "continual", "evaluate", "dual")}),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/hyper.log",
     shell:
-        "dualmp hyper --config {CONFIGFILES} --base {input.base} {params.dagger} --continual {input.continual} "
+        "dualmp hyper --config {params.config} --base {input.base} {params.dagger} --continual {input.continual} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -155,11 +186,18 @@ rule compute_table:
     output:
         expand("reports/tables/{table}.{ext}", table=["compute", "compute_families"], ext=["md", "csv", "tex"]),
     params:
+        config=RUN_CONFIG,
         planners=" ".join(PLANNERS),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/compute.log",
     shell:
-        "dualmp compute --benchmarks benchmarks --config {CONFIGFILES} --planners {params.planners} "
+        "dualmp compute --benchmarks benchmarks --config {params.config} --planners {params.planners} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -179,13 +217,20 @@ rule tables:
         "reports/tables/table2_versus_s2.csv",
         "reports/tables/configurations.json",
     params:
+        config=RUN_CONFIG,
         families=" ".join(FAMILIES),
         registry=canon({n: c.settings() | {"label": c.label, "compare": c.compare} for n, c in REGISTRY.items()}),
         ablation=config.get("ablation", []),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
     log:
         "logs/reports/tables.log",
     shell:
-        "dualmp tables --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "dualmp tables --results-dir data/results --families {params.families} --config {params.config} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -212,11 +257,18 @@ for _table, (_cat, _label) in HTML_TABLES.items():
     rule:
         name:
             f"html_{_table}"
+        localrule: True
         input:
             f"reports/tables/{_table}.md",
         output:
             report(f"reports/html/{_table}.html", caption=f"../report/{_table}.rst", category=_cat,
                    labels={"paper label": _label, "artefact": _table}),
+        threads: 1
+        resources:
+            mem_mb=MEM_SMALL,
+            runtime=MIN_RUNTIME,
+        conda:
+            "../envs/dualmp.yaml"
         log:
             f"logs/reports/html_{_table}.log",
         shell:
