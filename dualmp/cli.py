@@ -336,6 +336,12 @@ def cmd_bench(a: argparse.Namespace) -> None:
         if a.variants == BENCH_S2_VARIANTS:
             a.variants = None  # the hand-over defaults, not the S2 solver list
         run_handover(a, cfg, log=_log)
+    elif a.what == "quality":
+        from .bench_quality import DEFAULT_VARIANTS, run_quality
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = list(DEFAULT_VARIANTS)
+        run_quality(a, cfg, log=_log)
 
 
 TEACHER_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}
@@ -439,20 +445,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover"])
+    s.add_argument("what", choices=["s2", "s1", "handover", "quality"])
     s.add_argument("--config", nargs="+", default=["config/config.yaml"])
     s.add_argument("--instances-dir", default="data/instances")
     s.add_argument("--families", nargs="+")
     s.add_argument("--n", type=int, default=20, help="eval instances per family")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
-                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
-    s.add_argument("--split", help="s1: the split (default eval); handover: the split to tune on (default probe)")
+                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
+                        "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object")
+    s.add_argument("--split", help="s1: the split (default eval); handover, quality: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
     s.add_argument("--timeout", type=float, default=60.0)
-    s.add_argument("--models-dir", default="data/models", help="s1: base models")
+    s.add_argument("--models-dir", default="data/models", help="s1, quality: the S1 models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)

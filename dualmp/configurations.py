@@ -103,6 +103,12 @@ class Configuration:
         settings = _dual_settings(self.name, {**self.mc.settings, **overrides})
         return replace(self, mc=MCSpec(mode, bool(warm), settings))
 
+    def with_s1(self, **options: Any) -> "Configuration":
+        """The same configuration with some S1 planner options changed (benchmarks of filter variants)."""
+        if self.s1 is None:
+            raise ConfigurationError(f"configuration {self.name!r} has no System-1 to override")
+        return replace(self, s1=replace(self.s1, planner=_s1_options(self.name, {**self.s1.planner, **options})))
+
     def build(self, model: Any = None) -> Any:
         """The planner: NeuralPlanner, CBFPlanner / MPCPlanner, or DualPlanner over both.
         ``model`` is the S1 checkpoint (a path, or a dict teacher -> path)."""

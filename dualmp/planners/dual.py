@@ -27,7 +27,7 @@ build) is done before the clock starts.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 import math
 import time
 from typing import Any, Iterable
@@ -35,15 +35,17 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-from ..metrics import correctness, verify
+from ..metrics import correctness, quality, verify
 from ..scenario import Scenario
 from ..rollout import Rollout
 from ..routing import guidance_route
 from .handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
                        residual_scenario, verified_prefix)
+from .polish import PolishSettings, polish
 
 MODES = ("mc", "gate")
 HANDOVERS = ("restart", "interleave")
+QUALITY_ACTIONS = ("escalate", "polish")  # what the MC does with a verified trajectory below the quality bar
 GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
 
 
@@ -126,6 +128,11 @@ class DualOutcome:
     returned: str = "S1"  # the system whose rollout is returned
     solved_by: str = "none"  # S1 / S2 when the returned rollout is a strict success
     correctness: float = math.nan  # of the returned rollout
+    # (ours) the quality bar (quality_threshold / clearance_floor), when on
+    judged_quality: float = math.nan  # Q of the verified trajectory the MC judged against the bar
+    judged_clearance: float = math.nan  # its smallest disc gap (m)
+    below_quality: bool = False  # it fell short of the bar
+    polished: bool = False  # the returned trajectory is the S2 polish of it
     note: str = ""
 
     @property
@@ -162,6 +169,15 @@ class DualSettings:
     #                              of the steps left (at deadline_pace; 0: off)
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
+    # (ours) the quality bar on a verified S1 (or interleaved) trajectory, docs/dual.md:
+    quality_threshold: float = 0.0  # tau: its Q must be at least this (0: off, any verified one is accepted)
+    family_thresholds: dict = field(default_factory=dict)  # family -> tau, over quality_threshold
+    clearance_floor: float = 0.0  # m: its smallest disc gap must be at least this (0: off)
+    quality_action: str = "escalate"  # below the bar: "escalate" (S2 from the start) or "polish"
+    polish_gap: float = 0.2  # m: the polish hands S2 the stretches with a smaller gap (at least the floor)
+    polish_lead: int = 5  # S2 takes over this many steps before a stretch
+    polish_extra: int = 30  # ... and must rejoin S1's trajectory within this many steps after it
+    polish_steps: int = 200  # S2 steps a polish may take in all
 
 
 # ---------------------------------------------------------------- planner
@@ -199,7 +215,10 @@ class DualPlanner:
                  budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
                  max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
-                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0) -> None:
+                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0,
+                 quality_threshold: float = 0.0, family_thresholds: dict | None = None,
+                 clearance_floor: float = 0.0, quality_action: str = "escalate", polish_gap: float = 0.2,
+                 polish_lead: int = 5, polish_extra: int = 30, polish_steps: int = 200) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -229,6 +248,22 @@ class DualPlanner:
             raise ValueError(f"threshold must be in (0, 1], got {threshold}")
         if budget_factor <= 0:
             raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
+        taus = dict(family_thresholds or {})
+        for fam, tau in [("quality_threshold", quality_threshold)] + list(taus.items()):
+            if not 0.0 <= float(tau) <= 1.0:
+                raise ValueError(f"quality threshold ({fam}) must be in [0, 1], got {tau}")
+        self.quality_threshold = float(quality_threshold)
+        self.family_thresholds = {str(k): float(v) for k, v in taus.items()}
+        if not clearance_floor >= 0:
+            raise ValueError(f"clearance_floor must be >= 0 m, got {clearance_floor}")
+        self.clearance_floor = float(clearance_floor)
+        if quality_action not in QUALITY_ACTIONS:
+            raise ValueError(f"quality_action must be one of {QUALITY_ACTIONS}, got {quality_action!r}")
+        self.quality_action = quality_action
+        if not polish_gap > 0 or polish_lead < 0 or polish_extra < 1 or polish_steps < 1:
+            raise ValueError("polish_gap must be > 0 m, polish_lead >= 0, polish_extra and polish_steps >= 1")
+        self.polish_settings = PolishSettings(gap=max(float(polish_gap), self.clearance_floor), lead=int(polish_lead),
+                                              extra=int(polish_extra), max_steps=int(polish_steps))
         self.s1, self.s2 = s1, s2
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
         self.time_quantile, self.time_neighbours = float(time_quantile), int(time_neighbours)
@@ -342,6 +377,8 @@ class DualPlanner:
         if out.s1_accepted:
             out.s1_ms = 1e3 * (time.perf_counter() - t0)
             out.s1_steps = ro1.steps
+            if self.quality_bar_on(sc.family) and ok1:
+                return self._quality_bar(sc, ro1, None, "S1", c1, out, budget_s, t0)
             return self._finish(ro1, None, "S1", ok1, c1, out)
 
         best, best_c, best_sys, best_ok = ro1, c1, "S1", ok1
@@ -360,6 +397,8 @@ class DualPlanner:
             out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
             if cc >= self.threshold:
                 out.note = f"S1 rejected ({ro1.status}); interleaved S1/S2 with {out.repairs} S2 repair(s)"
+                if self.quality_bar_on(sc.family) and okc:
+                    return self._quality_bar(sc, comp, ro1, "S2", cc, out, budget_s, t0)
                 return self._finish(comp, ro1, "S2", okc, cc, out)
             if cc > best_c and comp.steps > 0:
                 best, best_c, best_sys, best_ok = comp, cc, "S2", okc
@@ -417,6 +456,83 @@ class DualPlanner:
                     f"(correctness {best_c:.3g} >= S2 {c2:.3g})")
         out.s1_steps, out.s2_steps = (ro1.steps, 0) if best is ro1 else comp_steps
         return self._finish(best, ro2, best_sys, best_ok, best_c, out)
+
+    # ------------------------------------------------------------ the quality bar (ours)
+    def tau(self, family: str) -> float:
+        """The quality threshold for ``family`` (its own, else the global one)."""
+        return self.family_thresholds.get(str(family), self.quality_threshold)
+
+    def quality_bar_on(self, family: str) -> bool:
+        return self.tau(family) > 0.0 or self.clearance_floor > 0.0
+
+    def _bar_key(self, sc: Scenario, states: np.ndarray) -> tuple[bool, float, float, float]:
+        """(verified, meets the floor, Q, gap) of a trajectory: the order the MC prefers."""
+        try:
+            s = np.asarray(states, dtype=float).reshape(-1, 2)
+            v = verify(sc, s)
+        except Exception:
+            return False, False, -math.inf, -math.inf
+        if not v.success:
+            return False, False, -math.inf, v.min_clearance
+        q = quality(sc, s, verification=v).q
+        return True, v.min_clearance >= self.clearance_floor, q, v.min_clearance
+
+    def _quality_bar(self, sc: Scenario, ro: Rollout, other: Rollout | None, system: str, corr: float,
+                     out: DualOutcome, budget_s: float, t0: float) -> tuple[Rollout, DualOutcome]:
+        """A verified S1 (or interleaved) trajectory against the quality bar: Q >= tau and a
+        disc gap >= clearance_floor.  Above it, it is returned as before.  Below it, with
+        ``quality_action: polish`` S2 polishes its low-clearance stretches (``polish.polish``;
+        its time is S2 time), with ``escalate`` S2 solves the query from the start (the
+        budget check applies); the new trajectory is returned only if it verifies and is
+        better (meets the floor, then higher Q), otherwise the trajectory stands."""
+        ok, floor_ok, q, gap = self._bar_key(sc, ro.states)
+        out.judged_quality, out.judged_clearance = q, gap
+        tau = self.tau(sc.family)
+        if q >= tau and floor_ok:
+            out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+            return self._finish(ro, other, system, True, corr, out)
+        out.below_quality = True
+        why = f"Q {q:.3f} < tau {tau:g}" if q < tau else f"gap {gap:.3f} m < floor {self.clearance_floor:g} m"
+        remaining = budget_s - (time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        if self.quality_action == "polish":
+            key = float(getattr(getattr(self.s2, "settings", None), "route_clearance", 0.45))
+            res = polish(sc, ro, self.s2, self.polish_settings, max(remaining, 0.0), key)
+            new, new_sys, note = res.rollout, system, res.note
+            new_steps = res.s2_steps
+        else:
+            model = self.time_model(sc.family)
+            est = model.estimate(float(sc.difficulty))
+            if remaining <= 0 or (est is not None and remaining < self.budget_factor * est):
+                new, new_sys, note, new_steps = None, "S2", "escalation skipped: budget", 0
+            else:
+                warm = np.array(ro.states, dtype=float) if self.warm else None
+                new = self._call(self.s2, sc, remaining, warm)
+                new_sys, note, new_steps = "S2", f"S2 from the start ({new.status})", new.steps
+                out.escalated, out.warm_started = True, out.warm_started or warm is not None
+        t2 = time.perf_counter()
+        out.s2_ms += 1e3 * (t2 - t1)
+        key0 = (True, floor_ok, q)
+        if new is not None:
+            nok, nfloor, nq, _ = self._bar_key(sc, new.states)
+            if nok and (nfloor, nq) > key0[1:]:
+                if self.quality_action == "escalate":  # a successful fresh solve: the models learn from it
+                    model.observe(float(sc.difficulty), t2 - t1)
+                    self.step_model(sc.family).observe(float(sc.difficulty), float(new.steps))
+                if self.quality_action == "polish":
+                    out.polished = True
+                    out.s2_steps += new_steps
+                    out.s1_steps = max(out.s1_steps - new_steps, 0)
+                else:
+                    out.s1_steps, out.s2_steps = 0, new_steps
+                out.note = "; ".join(v for v in (out.note, f"{why}: {note}, Q {q:.3f} -> {nq:.3f}") if v)
+                out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+                keep = other if self.quality_action == "polish" else ro
+                return self._finish(new, keep, new_sys, True, 1.0, out)
+            note += " (not better)" if nok else " (not verified)"
+        out.note = "; ".join(v for v in (out.note, f"{why}: {note}; kept the trajectory") if v)
+        out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+        return self._finish(ro, other, system, True, corr, out)
 
     def _interleave(self, sc: Scenario, ro1: Rollout, route, key: float, budget_s: float, t0: float,
                     out: DualOutcome) -> tuple[Rollout, float, float] | None:

@@ -142,8 +142,11 @@ def _tier_angles() -> list[list[float]]:
 class SafetyFilter:
     """The one-step tiered filter for one scenario (vectorised candidate checks)."""
 
-    def __init__(self, scenario: Scenario, escape: bool = True) -> None:
+    def __init__(self, scenario: Scenario, escape: bool = True, comfort: float = 0.0) -> None:
         self.sc = scenario
+        if not comfort >= 0:
+            raise ValueError(f"comfort margin must be >= 0 m, got {comfort}")
+        self.comfort = float(comfort)  # (ours) preferred extra gap, see choose_comfortable
         self.rects = scenario.obstacles
         r = self.rects
         self.c = 0.5 * (r[:, :2] + r[:, 2:])
@@ -258,6 +261,54 @@ class SafetyFilter:
                 return ta[int(np.argmin(k + 1e-3 * gd))]
         return None
 
+    # ------------------------------------------------------------ comfort (ours)
+    def comfort_need(self, dx) -> float:
+        """The segment distance a *comfortable* step keeps from every rectangle:
+        r_body + min(comfort, g0), g0 = the current disc gap (less 1e-6 m).  Outside
+        the comfort band a step must not enter it; inside (a narrow gap, a start near
+        a wall, drift) it must not get deeper, so a step along a wall or away from it
+        is still comfortable.  ``dx``: the current point distances (list or array)."""
+        g0 = float(np.min(dx)) - self.sc.body_radius - 1e-6 if len(self.rects) else math.inf
+        return self.need + min(self.comfort, max(g0, 0.0))
+
+    def comfortable(self, x: np.ndarray, xn: np.ndarray, need: float) -> np.ndarray:
+        """(K,) boolean: segment x -> xn[k] keeps exact distance >= need from every rectangle."""
+        if len(self.rects) == 0 or len(xn) == 0:
+            return np.ones(len(xn), dtype=bool)
+        return segments_clear_of_rects(np.repeat(x[None], len(xn), 0), xn, self.rects, need)
+
+    def choose_comfortable(self, x: np.ndarray, u: np.ndarray, next_state, proposal_ok: bool,
+                           dx: np.ndarray | None = None) -> np.ndarray | None:
+        """``choose`` with a soft preference for the comfort band (``comfort`` > 0).
+
+        Called when the proposal u is not comfortable (``proposal_ok``: it passed the
+        hard test all the same).  First the small rotations (±15°…±90°) and the scaled
+        proposals, each candidate kept only if it passes the hard test (``admissible``,
+        unchanged) *and* the comfort test (``comfort_need``); the closest to u wins
+        (ties: nearer the goal).  If none is comfortable, the hard filter decides as
+        without comfort: u itself when it passed the hard test, else ``choose``.  A
+        comfortable candidate is a subset of the hard-admissible ones by construction,
+        so the preference can never admit a step the hard test rejects
+        (tests/test_neural.py checks it on random states near rectangles)."""
+        um = self.sc.u_max
+        if dx is None and len(self.rects):
+            dx = self.point_dist(x[None])
+        need = self.comfort_need(dx[0]) if len(self.rects) else self.need
+        for i in (1, 2):
+            t = np.clip(self._tier(i, x, u), -um, um)
+            xn = next_state(x, t)
+            idx = np.flatnonzero(self.admissible(x, xn, dx))
+            if len(idx):
+                idx = idx[self.comfortable(x, xn[idx], need)]
+            if len(idx):
+                ta, xa = t[idx], xn[idx]
+                k = np.sqrt(np.square(ta - u[None]).sum(axis=1))
+                gd = np.sqrt(np.square(xa - self.sc.goal[None]).sum(axis=1))
+                return ta[int(np.argmin(k + 1e-3 * gd))]
+        if proposal_ok:
+            return np.clip(u, -um, um)
+        return self.choose(x, u, next_state, proposal_rejected=True, dx=dx)
+
 
 class NeuralPlanner:
     """S1 planner: the trained policy, the safety filter, exact verification."""
@@ -266,7 +317,8 @@ class NeuralPlanner:
 
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
                  settings: LoopSettings | None = None, progress_window: int | None = None,
-                 progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0) -> None:
+                 progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0,
+                 comfort_margin: float = 0.0) -> None:
         torch.set_num_threads(1)
         if isinstance(model, S1Policy):
             self.model = model.eval()
@@ -281,6 +333,9 @@ class NeuralPlanner:
         if not capture_radius >= 0:
             raise ValueError(f"capture_radius must be >= 0, got {capture_radius}")
         self.capture_radius = float(capture_radius)
+        if not comfort_margin >= 0:
+            raise ValueError(f"comfort_margin must be >= 0 m, got {comfort_margin}")
+        self.comfort_margin = float(comfort_margin)  # (ours) the filter's soft preference, 0 = off
 
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
@@ -302,7 +357,7 @@ class NeuralPlanner:
                 "goal": scenario.goal[None].astype(float),
                 "coef": scenario.coef[None].astype(float),
                 "static": static_dynamics(scenario)[None].astype(float),
-                "filter": SafetyFilter(scenario, escape=self.escape),
+                "filter": SafetyFilter(scenario, escape=self.escape, comfort=self.comfort_margin),
             }
         # keyed by this planner (a process-wide counter): another model must not reuse the code
         return scenario.cached(f"s1_runtime_{self._token}", make)
@@ -394,6 +449,7 @@ class NeuralPlanner:
         cap2 = self.capture_radius ** 2
         goal2 = sc.goal[None].astype(float)
         capturing = False
+        comfort, comfort_moved = self.comfort_margin > 0.0, None
         st = self.settings
         sw, sd = st.stall_window, st.stall_distance
         pw, pdist, hold, propose = self.progress_window, self.progress_distance, self.hold, self._propose
@@ -442,8 +498,32 @@ class NeuralPlanner:
                     if (dx[k] + d) * 0.5 - half < need and segment_hits(x0, x1, n0, n1, rect_list[k], need):
                         ok = False
                         break
+            if ok and comfort and has_rects:  # (ours) the proposal also keeps the comfort band?
+                need_c = filt.comfort_need(dx)
+                for k, (cx, cy, hx, hy) in enumerate(ch_list):
+                    if (dx[k] + db[k]) * 0.5 - half < need_c and segment_hits(x0, x1, n0, n1, rect_list[k], need_c):
+                        u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states,
+                                                    proposal_ok=True, dx=np.array([dx]))
+                        if u[0] != ux or u[1] != uy:  # replaced by a comfortable candidate
+                            ok, comfort_moved = False, u
+                        break
             if ok:
                 a0, a1 = ux, uy
+            elif comfort_moved is not None:
+                interventions += 1
+                a0, a1 = float(comfort_moved[0]), float(comfort_moved[1])
+                n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
+                db, comfort_moved = None, None
+            elif comfort:
+                u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_ok=False,
+                                            dx=np.array([dx]) if has_rects else None)
+                interventions += 1
+                if u is None:
+                    status, err = "infeasible", f"no admissible control at step {t}"
+                    break
+                a0, a1 = float(u[0]), float(u[1])
+                n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
+                db = None
             else:
                 u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_rejected=True,
                                 dx=np.array([dx]) if has_rects else None)

@@ -56,6 +56,7 @@ definitions:
       escape: {type: boolean}
       progress_window: {type: [integer, "null"], minimum: 1}
       progress_distance: {type: number, minimum: 0}
+      comfort_margin: {type: number, minimum: 0}
   boxes:
     allOf:
       - $ref: "#/definitions/common"
@@ -259,3 +260,14 @@ properties:
       first_window: {type: integer, minimum: 0}
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
+      quality_threshold: {type: number, minimum: 0, maximum: 1}
+      family_thresholds:
+        type: object
+        description: "family -> quality threshold, over quality_threshold"
+        additionalProperties: {type: number, minimum: 0, maximum: 1}
+      clearance_floor: {type: number, minimum: 0}
+      quality_action: {enum: [escalate, polish]}
+      polish_gap: {type: number, exclusiveMinimum: 0}
+      polish_lead: {type: integer, minimum: 0}
+      polish_extra: {type: integer, minimum: 1}
+      polish_steps: {type: integer, minimum: 1}
