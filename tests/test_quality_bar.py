@@ -1,0 +1,194 @@
+"""Issue 11: the S1 comfort preference and the MC's quality bar (threshold, clearance
+floor, S2 polish or escalation).  Defaults change nothing (a stored sample written by
+the code before them); the preference never admits a step the hard test rejects; a
+polish is returned only when it verifies and scores higher."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dualmp.geometry import in_bounds, segment_rect_distance
+from dualmp.metrics import quality, verify
+from dualmp.planners import dual as dualmod
+from dualmp.planners.cbf import CBFPlanner
+from dualmp.planners.dual import DualPlanner
+from dualmp.planners.neural import NeuralPlanner, SafetyFilter
+from dualmp.planners.polish import PolishResult, low_clearance_stretches, polish, PolishSettings
+
+import quality_sample
+from test_dual import AROUND, THROUGH, Scripted, scenario, s1
+from test_neural import _next, _random_policy, _random_scene
+from s1_helpers import box_scenario
+
+SAMPLE = Path(__file__).parent / "data" / "quality_sample.npz"
+
+# Along the box's top side (y = 3.2) at a centre distance of 0.26 m: verified, but the
+# disc's gap is 1 cm, so eta_clear = 0.04 and Q is low.
+SKIM = np.vstack([np.linspace([5, 5], [5, 3.46], 8), np.linspace([5, 3.46], [1.0, 3.46], 25)[1:],
+                  np.linspace([1.0, 3.46], [0.0, 0.0], 20)[1:]])
+
+
+def test_skim_is_verified_but_poor():
+    sc = scenario()
+    v = verify(sc, SKIM)
+    assert v.success and 0.0 < v.min_clearance < 0.02
+    assert quality(sc, SKIM).q < 0.45
+    (a, b), = low_clearance_stretches(sc, SKIM, 0.2)  # one stretch, along the box's top side
+    gap = segment_rect_distance(SKIM[:-1], SKIM[1:], sc.obstacles).min(axis=1) - sc.body_radius
+    assert gap[a] < 0.2 and gap[b] < 0.2 and gap[a - 1] >= 0.2 and gap[b + 1] >= 0.2 and 7 <= a < b <= 30
+    assert low_clearance_stretches(sc, SKIM, 0.005) == []
+
+
+# ---------------------------------------------------------------- defaults are today's
+def test_defaults_reproduce_the_stored_sample():
+    """tau = 0 (with the polish action chosen, so only the threshold keeps it off) and the
+    comfort preference off: every non-timing result and every state is as the code before
+    issue 11 wrote them (tests/quality_sample.py)."""
+    stored = np.load(SAMPLE)
+    now = quality_sample.sample({"comfort_margin": 0.0},
+                                {"quality_threshold": 0.0, "clearance_floor": 0.0, "quality_action": "polish"})
+    assert sorted(now) == sorted(stored.files)
+    for key, value in now.items():
+        v = value.astype(str) if value.dtype == object else value
+        np.testing.assert_array_equal(v, stored[key], err_msg=key)
+
+
+# ---------------------------------------------------------------- the comfort preference
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 100_000), ux=st.floats(-3, 3), uy=st.floats(-3, 3), comfort=st.floats(0.01, 0.5))
+def test_comfort_never_admits_what_the_hard_test_rejects(seed, ux, uy, comfort):
+    sc, x = _random_scene(seed)
+    f = SafetyFilter(sc, comfort=comfort)
+    u = np.array([ux, uy])
+    nxt = _next(sc)
+
+    def hard_ok(c) -> bool:
+        xn = nxt(x, np.asarray(c)[None])
+        return bool(in_bounds(xn, sc.bounds)[0]
+                    and segment_rect_distance(x[None], xn, sc.obstacles).min(initial=np.inf) >= sc.body_radius)
+
+    ok = hard_ok(np.clip(u, -sc.u_max, sc.u_max))
+    got = f.choose_comfortable(x, u, nxt, proposal_ok=ok)
+    plain = SafetyFilter(sc).choose(x, u, nxt)
+    if got is None:  # only when the hard filter has nothing either
+        assert plain is None
+        return
+    assert hard_ok(got) and np.all(np.abs(got) <= sc.u_max)
+    if plain is not None and not np.array_equal(got, plain):
+        # it differs from the hard filter's choice only by a comfortable candidate
+        xn = nxt(x, got[None])
+        need = f.comfort_need(f.point_dist(x[None])[0])
+        assert segment_rect_distance(x[None], xn, sc.obstacles).min(initial=np.inf) >= need - 1e-12
+
+
+def test_comfort_keeps_the_margin_where_the_hard_filter_skims():
+    sc = box_scenario(3)
+    pol = _random_policy(3)
+    gaps = {}
+    for c in (0.0, 0.2):
+        ro = NeuralPlanner(pol, capture_radius=4.0, comfort_margin=c).plan(sc, budget_s=10.0)
+        v = verify(sc, ro.states)
+        assert v.collision_free  # the hard test still guards every step
+        gaps[c] = v.min_clearance
+    assert gaps[0.0] < 0.05 < 0.19 < gaps[0.2]
+
+
+def test_bad_comfort_margin():
+    with pytest.raises(ValueError, match="comfort"):
+        NeuralPlanner(_random_policy(0), comfort_margin=-0.1)
+
+
+# ---------------------------------------------------------------- the quality bar
+def test_bar_off_accepts_any_verified_s1():
+    sc = scenario()
+    ro, out = DualPlanner(s1(SKIM, "reached", 0.9), Scripted("MPC", AROUND, "reached")).plan_with_outcome(sc)
+    assert out.solved_by == "S1" and not out.below_quality and out.s2_ms == 0.0
+    np.testing.assert_array_equal(ro.states, SKIM)
+
+
+def test_polish_that_verifies_and_scores_higher_is_returned_and_charged_to_s2():
+    sc = scenario()
+    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(), quality_threshold=0.8, quality_action="polish")
+    ro, out = dp.plan_with_outcome(sc)
+    q0 = quality(sc, SKIM).q
+    v = verify(sc, ro.states)
+    assert out.below_quality and out.polished and out.judged_quality == pytest.approx(q0)
+    assert v.success and quality(sc, ro.states).q > q0 and v.min_clearance >= 0.19
+    assert out.solved_by == "S1" and ro.source == "S1" and not out.escalated
+    assert out.s2_ms > 0 and out.s2_steps > 0 and out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
+    np.testing.assert_array_equal(ro.states[:3], SKIM[:3])  # S1's start is kept ...
+    np.testing.assert_array_equal(ro.states[-5:], SKIM[-5:])  # ... and so is its tail after the rejoin
+
+
+def test_a_polish_that_fails_verification_leaves_the_s1_rollout(monkeypatch):
+    sc = scenario()
+    bad = PolishResult(Scripted("X", THROUGH, "reached").plan(sc), 0.004, 12, 1, "polish: scripted")
+    monkeypatch.setattr(dualmod, "polish", lambda *a, **k: bad)
+    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(), quality_threshold=0.8, quality_action="polish")
+    ro, out = dp.plan_with_outcome(sc)
+    np.testing.assert_array_equal(ro.states, SKIM)
+    assert out.below_quality and not out.polished and out.solved_by == "S1" and "not verified" in out.note
+    assert out.s2_ms > 0  # the attempt is charged to S2 all the same
+
+
+class IntoTheBox:
+    """A tracking controller that steers at the box: its first step into it fails the polish."""
+
+    def reset(self, scenario, warm_start=None):
+        self.sc = scenario
+
+    def track(self, ref, k0, u_prev=None):
+        pass
+
+    def control(self, x, t):
+        return np.clip(3.0 * (np.array([2.5, 2.5]) - x), -3, 3)
+
+
+def test_a_tracker_that_collides_fails_the_polish():
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached")
+    s2.tracking_controller = IntoTheBox
+    res = polish(sc, s1(SKIM, "reached").plan(sc), s2, PolishSettings(gap=0.2), 10.0)
+    assert res.rollout is None and "not clear" in res.note
+    ro, out = DualPlanner(s1(SKIM, "reached"), s2, quality_threshold=0.8,
+                          quality_action="polish").plan_with_outcome(sc)
+    np.testing.assert_array_equal(ro.states, SKIM)
+    assert out.below_quality and not out.polished and not s2.calls  # polish never calls S2's plan
+
+
+def test_escalate_returns_s2_only_if_better():
+    sc = scenario()
+    s2 = Scripted("MPC", AROUND, "reached")
+    ro, out = DualPlanner(s1(SKIM, "reached"), s2, quality_threshold=0.8).plan_with_outcome(sc)
+    assert len(s2.calls) == 1 and out.escalated and out.solved_by == "S2"
+    np.testing.assert_array_equal(ro.states, AROUND)
+    worse = Scripted("MPC", SKIM, "reached")  # below the floor as well, and worse: S1 stands
+    ro, out = DualPlanner(s1(AROUND, "reached"), worse, clearance_floor=3.0).plan_with_outcome(sc)
+    assert out.below_quality and out.solved_by == "S1"
+    np.testing.assert_array_equal(ro.states, AROUND)
+
+
+def test_clearance_floor_and_family_thresholds():
+    sc = scenario("LS")
+    q_around = quality(sc, AROUND).q
+    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"), quality_threshold=0.99,
+                     family_thresholds={"LS": 0.0})
+    assert dp.tau("LS") == 0.0 and dp.tau("DC") == 0.99 and not dp.quality_bar_on("LS")
+    ro, out = dp.plan_with_outcome(sc)
+    assert not out.below_quality and np.isnan(out.judged_quality)
+    # a floor above AROUND's gap: it is judged, S2's SKIM is below the floor too and worse
+    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"), clearance_floor=5.0)
+    ro, out = dp.plan_with_outcome(sc)
+    assert out.below_quality and out.judged_quality == pytest.approx(q_around)
+    np.testing.assert_array_equal(ro.states, AROUND)
+
+
+def test_invalid_quality_settings():
+    for kw in ({"quality_threshold": 1.5}, {"family_thresholds": {"LS": -0.1}}, {"clearance_floor": -1.0},
+               {"quality_action": "retry"}, {"polish_gap": 0.0}, {"polish_steps": 0}):
+        with pytest.raises(ValueError):
+            DualPlanner(None, None, **kw)
