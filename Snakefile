@@ -30,5 +30,6 @@ rule all:
         rules.s1_models.input,
         rules.tables.output,
         rules.table4.output,
+        rules.pareto.output,
         rules.family_figures.input,
     default_target: True

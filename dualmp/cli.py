@@ -158,6 +158,18 @@ def cmd_tables(a: argparse.Namespace) -> None:
     _log(f"wrote {len(paths)} table files under {a.out}")
 
 
+def cmd_pareto(a: argparse.Namespace) -> None:
+    from .configurations import registry
+    from .reports.pareto import write_pareto
+
+    cfg = cfgmod.load(a.config)
+    try:
+        paths = write_pareto(Path(a.results_dir), a.families, registry(cfg), Path(a.csv), Path(a.figure), a.planners)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
 def cmd_demos(a: argparse.Namespace) -> None:
     """Successful teacher rollouts -> one row per state-control pair."""
     import numpy as np
@@ -395,6 +407,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
     s.add_argument("--out", default="reports/tables")
     s.set_defaults(func=cmd_tables)
+
+    s = sub.add_parser("pareto", help="mean runtime against mean Q per configuration (figure and CSV)")
+    s.add_argument("--results-dir", default="data/results")
+    s.add_argument("--config", nargs="+", required=True, help="config file(s): the configuration registry")
+    s.add_argument("--families", nargs="+", required=True)
+    s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
+    s.add_argument("--csv", default="reports/tables/pareto.csv")
+    s.add_argument("--figure", default="reports/figures/pareto", help="path stem: writes .png and .pdf")
+    s.set_defaults(func=cmd_pareto)
 
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
     s.add_argument("--family", required=True)

@@ -41,3 +41,22 @@ rule tables:
     shell:
         "dualmp tables --results-dir data/results --families {params.families} --config {CONFIGFILES} "
         "--out reports/tables > {log} 2>&1"
+
+
+# The runtime-quality trade-off (issue 11): every configuration of the registry,
+# the quality-threshold sweeps joined in threshold order, the Pareto front.
+rule pareto:
+    input:
+        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+    output:
+        "reports/tables/pareto.csv",
+        "reports/figures/pareto.png",
+        "reports/figures/pareto.pdf",
+    params:
+        families=" ".join(FAMILIES),
+        registry=canon({n: c.settings() | {"label": c.label} for n, c in REGISTRY.items()}),
+    log:
+        "logs/reports/pareto.log",
+    shell:
+        "dualmp pareto --results-dir data/results --families {params.families} --config {CONFIGFILES} "
+        "--csv reports/tables/pareto.csv --figure reports/figures/pareto > {log} 2>&1"

@@ -1,0 +1,139 @@
+"""The runtime–quality trade-off (issue 11): mean runtime against mean Q per configuration.
+
+One point per configuration of the registry, from the result files the tables
+read (``{results_dir}/{family}/{planner}.parquet``): the family-averaged mean
+runtime and mean Q (over successes), as Table 2 averages, with 95 %
+family-stratified bootstrap intervals (``tables.macro_bootstrap_ci``).  The
+Pareto front is the set no other configuration beats on both axes (faster *and*
+better); configurations that differ only in the MC's quality threshold are one
+τ sweep and are joined by a line in τ order.  What the dual process buys is
+then read off the picture: how much of System-2's quality a DMP arm keeps at
+what fraction of its time.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from ..configurations import Configuration  # noqa: E402
+from .tables import _q, load_results, macro_bootstrap_ci, macro_point, write_text  # noqa: E402
+
+PARETO_COLUMNS = ("planner", "label", "kind", "sweep", "tau", "success_pct", "rt_mean_ms", "rt_mean_ms_lo",
+                  "rt_mean_ms_hi", "q_mean", "q_mean_lo", "q_mean_hi", "on_front", "families", "n_instances")
+_TAU_KEYS = ("quality_threshold", "family_thresholds")
+
+
+def sweep_key(conf: Configuration) -> str:
+    """The resolved settings without the quality threshold: equal keys = one τ sweep."""
+    s = conf.settings()
+    if s["mc"] is not None:
+        s["mc"] = {**s["mc"], "settings": {k: v for k, v in s["mc"]["settings"].items() if k not in _TAU_KEYS}}
+    return json.dumps(s, sort_keys=True)
+
+
+def tau(conf: Configuration) -> float:
+    """The configuration's global quality threshold (NaN without an MC)."""
+    return float(conf.mc.settings.get("quality_threshold", 0.0)) if conf.mc is not None else math.nan
+
+
+def pareto_front(rt: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(K,) boolean: no other point has runtime <= and Q >= with one of them strict."""
+    rt, q = np.asarray(rt, float), np.asarray(q, float)
+    ok = np.isfinite(rt) & np.isfinite(q)
+    front = np.zeros(len(rt), dtype=bool)
+    for i in np.flatnonzero(ok):
+        dom = ok & (rt <= rt[i]) & (q >= q[i]) & ((rt < rt[i]) | (q > q[i]))
+        front[i] = not dom.any()
+    return front
+
+
+def pareto_table(results_dir: str | Path, families: Sequence[str], reg: Mapping[str, Configuration],
+                 planners: Sequence[str] | None = None) -> pd.DataFrame:
+    """One row per configuration (PARETO_COLUMNS), in registry order."""
+    names = [n for n in reg if planners is None or n in set(planners)]
+    res = load_results(results_dir, families, names)
+    keys = {n: sweep_key(reg[n]) for n in names}
+    counts = {k: sum(1 for v in keys.values() if v == k) for k in set(keys.values())}
+    sweeps: dict[str, str] = {}
+    rows = []
+    for n in names:
+        rt = [res[f][n]["runtime_ms"].to_numpy(float) for f in families]
+        qs = [_q(res[f][n]) for f in families]
+        ok = [res[f][n]["success"].to_numpy(float) for f in families]
+        sweep = ""
+        if counts[keys[n]] > 1:  # a τ sweep: named after its first member
+            sweep = sweeps.setdefault(keys[n], n)
+        rows.append({"planner": n, "label": reg[n].label, "kind": reg[n].kind, "sweep": sweep, "tau": tau(reg[n]),
+                     "success_pct": 100 * macro_point(ok, "mean"), "rt_mean_ms": macro_point(rt, "mean"),
+                     **dict(zip(("rt_mean_ms_lo", "rt_mean_ms_hi"), macro_bootstrap_ci(rt, "mean"))),
+                     "q_mean": macro_point(qs, "mean"),
+                     **dict(zip(("q_mean_lo", "q_mean_hi"), macro_bootstrap_ci(qs, "mean"))),
+                     "families": " ".join(families), "n_instances": int(sum(len(x) for x in rt))})
+    df = pd.DataFrame(rows)
+    df["on_front"] = pareto_front(df["rt_mean_ms"].to_numpy(), df["q_mean"].to_numpy())
+    return df[list(PARETO_COLUMNS)]
+
+
+_COLOURS = {"S1": "tab:green", "S2": "tab:blue", "dual": "tab:orange"}
+
+
+def plot_pareto(df: pd.DataFrame, out_stem: str | Path) -> list[Path]:
+    """Mean runtime (log axis) against mean Q with both intervals; the front as a step
+    line; each τ sweep joined in τ order; every point labelled.  Writes .png and .pdf."""
+    out_stem = Path(out_stem)
+    out_stem.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    front = df[df["on_front"]].sort_values("rt_mean_ms")
+    if len(front):
+        ax.step(front["rt_mean_ms"], front["q_mean"], where="post", color="0.6", lw=1.0, zorder=1,
+                label="Pareto front")
+    for sweep, g in df[df["sweep"] != ""].groupby("sweep", sort=False):
+        g = g.sort_values("tau")
+        ax.plot(g["rt_mean_ms"], g["q_mean"], "-", color="tab:red", lw=1.0, alpha=0.7, zorder=2)
+        for r in g.itertuples(index=False):
+            ax.annotate(f"τ={r.tau:g}", (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(4, -9),
+                        fontsize=6, color="tab:red")
+    for r in df.itertuples(index=False):
+        c = _COLOURS.get(r.kind, "k")
+        ax.errorbar(r.rt_mean_ms, r.q_mean, xerr=[[r.rt_mean_ms - r.rt_mean_ms_lo], [r.rt_mean_ms_hi - r.rt_mean_ms]],
+                    yerr=[[r.q_mean - r.q_mean_lo], [r.q_mean_hi - r.q_mean]], fmt="o" if r.on_front else "s",
+                    ms=5 if r.on_front else 3.5, color=c, ecolor=c, elinewidth=0.7, capsize=2, zorder=3,
+                    mfc=c if r.on_front else "white")
+        ax.annotate(r.label, (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(4, 3), fontsize=6.5)
+    ax.set_xscale("log")
+    ax.set_xlabel("mean planning runtime (ms, log scale; macro over families)")
+    ax.set_ylabel("mean trajectory quality Q of successes (macro)")
+    fams = df["families"].iloc[0] if len(df) else ""
+    ax.set_title(f"Runtime against quality, {fams} ({int(df['n_instances'].max()) if len(df) else 0} "
+                 "instances per configuration; 95 % CIs)", fontsize=8.5)
+    for kind, c in _COLOURS.items():
+        ax.plot([], [], "o", color=c, label={"S1": "System-1 alone", "S2": "System-2 alone",
+                                             "dual": "dual process"}[kind])
+    ax.plot([], [], "o", color="k", label="on the front (filled)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    paths = []
+    for ext in ("png", "pdf"):
+        p = out_stem.with_suffix(f".{ext}")
+        fig.savefig(p, dpi=150)
+        paths.append(p)
+    plt.close(fig)
+    return paths
+
+
+def write_pareto(results_dir: str | Path, families: Sequence[str], reg: Mapping[str, Configuration],
+                 csv_path: str | Path, figure_stem: str | Path, planners: Sequence[str] | None = None) -> list[Path]:
+    df = pareto_table(results_dir, families, reg, planners)
+    csv_path = Path(csv_path)
+    write_text(csv_path, df.to_csv(index=False))
+    return [csv_path] + plot_pareto(df, figure_stem)
