@@ -41,7 +41,7 @@ def _settings(cls, values: dict | None, where: str):
 # with NeuralPlanner's own defaults (tests/test_configurations.py keeps them equal),
 # here so that resolving the registry at DAG build does not import torch
 S1_PLANNER_DEFAULTS = {"capture_radius": 0.0, "escape": True, "progress_window": None, "progress_distance": 0.25,
-                       "comfort_margin": 0.0}
+                       "comfort_margin": 0.0, "comfort_patience": None}
 S1_PLANNER_KEYS = tuple(S1_PLANNER_DEFAULTS)
 
 

@@ -282,19 +282,22 @@ class SafetyFilter:
         """``choose`` with a soft preference for the comfort band (``comfort`` > 0).
 
         Called when the proposal u is not comfortable (``proposal_ok``: it passed the
-        hard test all the same).  First the small rotations (±15°…±90°) and the scaled
-        proposals, each candidate kept only if it passes the hard test (``admissible``,
-        unchanged) *and* the comfort test (``comfort_need``); the closest to u wins
-        (ties: nearer the goal).  If none is comfortable, the hard filter decides as
-        without comfort: u itself when it passed the hard test, else ``choose``.  A
-        comfortable candidate is a subset of the hard-admissible ones by construction,
-        so the preference can never admit a step the hard test rejects
-        (tests/test_neural.py checks it on random states near rectangles)."""
+        hard test all the same).  The tiers after the proposal are run as in ``choose``,
+        each candidate kept only if it passes the hard test (``admissible``, unchanged)
+        *and* the comfort test (``comfort_need``): the first tier with a comfortable
+        candidate wins, the closest to u within it (ties: nearer the goal).  If no
+        candidate of any tier is comfortable, the hard filter decides as without
+        comfort: u itself when it passed the hard test, else ``choose``.  The comfortable
+        candidates are a subset of the hard-admissible ones by construction, so the
+        preference can never admit a step the hard test rejects (tests/test_quality_bar.py
+        checks it on random states near rectangles).  All tiers take part: with the
+        small rotations alone, a drift toward a wall left every candidate deeper in the
+        band and the hard filter let the disc skim it (docs/s1.md, measured)."""
         um = self.sc.u_max
         if dx is None and len(self.rects):
             dx = self.point_dist(x[None])
         need = self.comfort_need(dx[0]) if len(self.rects) else self.need
-        for i in (1, 2):
+        for i in range(1, self.n_tiers):
             t = np.clip(self._tier(i, x, u), -um, um)
             xn = next_state(x, t)
             idx = np.flatnonzero(self.admissible(x, xn, dx))
@@ -318,7 +321,7 @@ class NeuralPlanner:
     def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
                  settings: LoopSettings | None = None, progress_window: int | None = None,
                  progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0,
-                 comfort_margin: float = 0.0) -> None:
+                 comfort_margin: float = 0.0, comfort_patience: int | None = None) -> None:
         torch.set_num_threads(1)
         if isinstance(model, S1Policy):
             self.model = model.eval()
@@ -336,6 +339,7 @@ class NeuralPlanner:
         if not comfort_margin >= 0:
             raise ValueError(f"comfort_margin must be >= 0 m, got {comfort_margin}")
         self.comfort_margin = float(comfort_margin)  # (ours) the filter's soft preference, 0 = off
+        self.comfort_patience = int(comfort_patience) if comfort_patience else H_NEVER  # None / 0: never suspended
 
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
@@ -450,6 +454,7 @@ class NeuralPlanner:
         goal2 = sc.goal[None].astype(float)
         capturing = False
         comfort, comfort_moved = self.comfort_margin > 0.0, None
+        cpat = self.comfort_patience
         st = self.settings
         sw, sd = st.stall_window, st.stall_distance
         pw, pdist, hold, propose = self.progress_window, self.progress_distance, self.hold, self._propose
@@ -498,7 +503,10 @@ class NeuralPlanner:
                     if (dx[k] + d) * 0.5 - half < need and segment_hits(x0, x1, n0, n1, rect_list[k], need):
                         ok = False
                         break
-            if ok and comfort and has_rects:  # (ours) the proposal also keeps the comfort band?
+            # (ours) the comfort preference, suspended after `comfort_patience` steps without
+            # progress toward the goal (a gap too narrow for the band) until progress resumes
+            comfort_on = comfort and t - best_t < cpat
+            if ok and comfort_on and has_rects:  # the proposal also keeps the comfort band?
                 need_c = filt.comfort_need(dx)
                 for k, (cx, cy, hx, hy) in enumerate(ch_list):
                     if (dx[k] + db[k]) * 0.5 - half < need_c and segment_hits(x0, x1, n0, n1, rect_list[k], need_c):
@@ -514,7 +522,7 @@ class NeuralPlanner:
                 a0, a1 = float(comfort_moved[0]), float(comfort_moved[1])
                 n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
                 db, comfort_moved = None, None
-            elif comfort:
+            elif comfort_on:
                 u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_ok=False,
                                             dx=np.array([dx]) if has_rects else None)
                 interventions += 1

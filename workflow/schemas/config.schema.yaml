@@ -57,6 +57,7 @@ definitions:
       progress_window: {type: [integer, "null"], minimum: 1}
       progress_distance: {type: number, minimum: 0}
       comfort_margin: {type: number, minimum: 0}
+      comfort_patience: {type: [integer, "null"], minimum: 0}
   boxes:
     allOf:
       - $ref: "#/definitions/common"
