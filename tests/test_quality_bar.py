@@ -192,3 +192,22 @@ def test_invalid_quality_settings():
                {"quality_action": "retry"}, {"polish_gap": 0.0}, {"polish_steps": 0}):
         with pytest.raises(ValueError):
             DualPlanner(None, None, **kw)
+
+
+def test_detour_monitor_stops_wandering_but_not_a_detour_along_the_route():
+    from dualmp.planners.handover import DetourMonitor, RouteProgress
+
+    route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])  # 20 m with a corner
+    along = DetourMonitor(RouteProgress(route), 0.6, route[0])
+    pts = np.vstack([np.linspace(route[0], route[1], 50), np.linspace(route[1], route[2], 50)[1:]])
+    assert not any(along(4 * (i + 1), p) for i, p in enumerate(pts))
+    # 4 m along, then circling there (radius 1 m, best point 5 m): driven + 15 m > 20 / 0.6 after ~14 m of circling
+    lost = DetourMonitor(RouteProgress(route), 0.6, route[0])
+    circ = [(4.0 + np.sin(a), 1.0 - np.cos(a)) for a in np.linspace(0, 40, 400)]
+    path = [(x, 0.0) for x in np.linspace(0.2, 4.0, 20)] + circ
+    stops = [k for k, p in enumerate(path) if lost(4 * (k + 1), p)]
+    assert stops and 20 + 135 <= stops[0] <= 20 + 155 and "eta_path" in lost(10**6, path[-1])
+    with pytest.raises(ValueError):
+        DetourMonitor(RouteProgress(route), 1.0, route[0])
+    with pytest.raises(ValueError):
+        DualPlanner(None, None, path_floor=1.0)

@@ -39,7 +39,7 @@ from ..metrics import correctness, quality, verify
 from ..scenario import Scenario
 from ..rollout import Rollout
 from ..routing import guidance_route
-from .handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
+from .handover import (DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
                        residual_scenario, verified_prefix)
 from .polish import PolishSettings, polish
 
@@ -170,6 +170,7 @@ class DualSettings:
     max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
     repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
     # (ours) the quality bar on a verified S1 (or interleaved) trajectory, docs/dual.md:
+    path_floor: float = 0.0  # stop S1's first attempt once its projected eta_path falls below this (0: off)
     quality_threshold: float = 0.0  # tau: its Q must be at least this (0: off, any verified one is accepted)
     family_thresholds: dict = field(default_factory=dict)  # family -> tau, over quality_threshold
     clearance_floor: float = 0.0  # m: its smallest disc gap must be at least this (0: off)
@@ -216,7 +217,7 @@ class DualPlanner:
                  backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
                  max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
                  first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0,
-                 quality_threshold: float = 0.0, family_thresholds: dict | None = None,
+                 path_floor: float = 0.0, quality_threshold: float = 0.0, family_thresholds: dict | None = None,
                  clearance_floor: float = 0.0, quality_action: str = "escalate", polish_gap: float = 0.2,
                  polish_lead: int = 5, polish_extra: int = 30, polish_steps: int = 200) -> None:
         if mode not in MODES:
@@ -248,6 +249,9 @@ class DualPlanner:
             raise ValueError(f"threshold must be in (0, 1], got {threshold}")
         if budget_factor <= 0:
             raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
+        if not 0.0 <= path_floor < 1.0:
+            raise ValueError(f"path_floor must be in [0, 1), got {path_floor}")
+        self.path_floor = float(path_floor)
         taus = dict(family_thresholds or {})
         for fam, tau in [("quality_threshold", quality_threshold)] + list(taus.items()):
             if not 0.0 <= float(tau) <= 1.0:
@@ -365,6 +369,8 @@ class DualPlanner:
                 if self.deadline_share > 0:
                     monitors.append(DeadlineMonitor(RouteProgress(route.points), int(sc.horizon),
                                                     self.deadline_pace, self.deadline_share))
+                if self.path_floor > 0:
+                    monitors.append(DetourMonitor(RouteProgress(route.points), self.path_floor, sc.start))
                 if monitors:
                     monitor = monitors[0] if len(monitors) == 1 else _first_reason(monitors)
         ro1 = self._call_s1(sc, budget_s, monitor)

@@ -141,6 +141,35 @@ class DeadlineMonitor:
         return ""
 
 
+class DetourMonitor:
+    """``monitor(T, x)`` for S1's first attempt (ours, the quality-aware MC): a reason to
+    stop once the trajectory's projected η_path, the route length over the length
+    driven so far plus the rest of the route from S1's best point, falls below
+    ``floor``.  A detour the route takes too advances the best point and costs
+    nothing; wandering (driving without advancing along the route) is stopped while
+    the cut at the best point can still drop it.  The length driven is summed over
+    the monitor's calls (every network query), a slight underestimate."""
+
+    def __init__(self, progress: RouteProgress, floor: float, start: np.ndarray) -> None:
+        if not 0.0 < floor < 1.0:
+            raise ValueError(f"path floor must be in (0, 1), got {floor}")
+        self.progress, self.floor = progress, float(floor)
+        self.length = progress.length
+        self.best = progress.s
+        self.driven = 0.0
+        self.last = np.asarray(start, dtype=float).reshape(2).copy()
+
+    def __call__(self, T: int, x) -> str:
+        self.driven += math.hypot(x[0] - self.last[0], x[1] - self.last[1])
+        self.last[0], self.last[1] = x[0], x[1]
+        self.best = max(self.best, self.progress.update(x))
+        total = self.driven + max(self.length - self.best, 0.0)
+        if total > 0 and self.length / total < self.floor:
+            return (f"MC: projected eta_path {self.length / total:.2f} < {self.floor:g} (driven {self.driven:.1f} m, "
+                    f"{self.best:.1f} of the route's {self.length:.1f} m covered; at step {T})")
+        return ""
+
+
 def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
     """Index of the last state up to which every segment keeps the disc clear
     and inside the workspace: the strict verifier's first failing segment."""

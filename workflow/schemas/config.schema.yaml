@@ -261,6 +261,7 @@ properties:
       first_window: {type: integer, minimum: 0}
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
+      path_floor: {type: number, minimum: 0, exclusiveMaximum: 1}
       quality_threshold: {type: number, minimum: 0, maximum: 1}
       family_thresholds:
         type: object
