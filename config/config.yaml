@@ -140,12 +140,15 @@ evaluate:
 # mc|gate, warm, handover, other `dual` fields over `dual`}.  An overlay adds
 # an entry, or drops one with `NAME: null`.
 configurations:
-  # ours: DAgger-trained S1 with terminal capture and the escape tier; the MC
-  # interleaves S1 and S2 under deadline rules (docs/dual.md)
+  # ours: DAgger-trained S1 with terminal capture, the escape tier and the
+  # filter's comfort preference; the MC interleaves S1 and S2 under deadline
+  # rules, stops a wandering S1 (path floor) and holds verified trajectories to
+  # a quality bar, polishing the ones below it with S2 (docs/dual.md; settings
+  # chosen on the probe split, docs/results.md)
   NN:
     label: NN
     compare: NN
-    s1: {teacher: cbf, stage: dagger1}
+    s1: {teacher: cbf, stage: dagger1, planner: &s1_ours {comfort_margin: 0.25, comfort_patience: 80}}
   CBF:
     label: CBF
     compare: CBF
@@ -157,39 +160,62 @@ configurations:
   DMP-CBF:
     label: DMP-CBF
     compare: DMP-CBF
-    s1: {teacher: cbf, stage: dagger1}
+    s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: cbf}
-    mc: {mode: mc, warm: false, handover: interleave}
+    mc: {mode: mc, warm: false, handover: interleave, path_floor: 0.6, quality_threshold: 0.6,
+         quality_action: polish}
   DMP-MPC:
     label: DMP-MPC
     compare: DMP-MPC
-    s1: {teacher: mpc, stage: dagger1}
+    s1: &s1_ours_mpc {teacher: mpc, stage: dagger1, planner: *s1_ours}
     s2: {planner: mpc}
-    mc: {mode: mc, warm: false, handover: interleave}
+    mc: &mc_ours_mpc {mode: mc, warm: false, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
+                      quality_action: polish}
   DMP-Warm:
     label: DMP-Warm
     compare: DMP-Warm
-    s1: {teacher: mpc, stage: dagger1}
+    s1: *s1_ours_mpc
     s2: {planner: mpc}
-    mc: {mode: mc, warm: true, handover: interleave}
+    mc: {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
+         quality_action: polish}
+  # the runtime-quality trade-off (reports/figures/pareto.png): DMP-MPC with S2 solving
+  # from the start every verified trajectory below tau (escalate), for three tau
+  DMP-MPC-e60:
+    label: DMP-MPC tau 0.6 (escalate)
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: &mc_escalate {mode: mc, warm: false, handover: interleave, path_floor: 0.4, quality_threshold: 0.6,
+                      quality_action: escalate}
+  DMP-MPC-e70:
+    label: DMP-MPC tau 0.7 (escalate)
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: {<<: *mc_escalate, quality_threshold: 0.7}
+  DMP-MPC-e80:
+    label: DMP-MPC tau 0.8 (escalate)
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: {<<: *mc_escalate, quality_threshold: 0.8}
   # the paper's Table 1 as the paper describes it: S1 by behaviour cloning on
   # the bootstrap demonstrations only, no terminal capture, the paper's filter
-  # tiers; the MC escalates to S2 solving from the start (DMP-Warm: warm-started
-  # from the rejected S1 rollout)
+  # tiers (no comfort preference); the MC escalates to S2 solving from the start
+  # (DMP-Warm: warm-started from the rejected S1 rollout) and accepts any
+  # verified S1 rollout (no quality bar)
   NN-paper:
     label: NN (paper)
     compare: NN
-    s1: &s1_paper_cbf {teacher: cbf, stage: base, planner: {capture_radius: 0.0, escape: false}}
+    s1: &s1_paper_cbf {teacher: cbf, stage: base, planner: {capture_radius: 0.0, escape: false, comfort_margin: 0.0}}
   DMP-CBF-paper:
     label: DMP-CBF (paper)
     compare: DMP-CBF
     s1: *s1_paper_cbf
     s2: {planner: cbf}
-    mc: &mc_paper {mode: mc, warm: false, handover: restart, deadline_pace: 0.0, deadline_share: 0.0}
+    mc: &mc_paper {mode: mc, warm: false, handover: restart, deadline_pace: 0.0, deadline_share: 0.0,
+                   path_floor: 0.0, quality_threshold: 0.0}
   DMP-MPC-paper:
     label: DMP-MPC (paper)
     compare: DMP-MPC
-    s1: &s1_paper_mpc {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: false}}
+    s1: &s1_paper_mpc {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: false, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-Warm-paper:
@@ -197,33 +223,49 @@ configurations:
     compare: DMP-Warm
     s1: *s1_paper_mpc
     s2: {planner: mpc}
-    mc: {mode: mc, warm: true, handover: restart, deadline_pace: 0.0, deadline_share: 0.0}
+    mc: {<<: *mc_paper, warm: true}
   # the ablation ladder from DMP-MPC (paper) to DMP-MPC, one of our additions at a time
   DMP-MPC-abl1:
     label: DMP-MPC (paper) + escape
-    s1: {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: true}}
+    s1: {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl2:
     label: DMP-MPC (paper) + escape + capture
-    s1: {teacher: mpc, stage: base, planner: {escape: true}}
+    s1: {teacher: mpc, stage: base, planner: &s1_abl {escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl3:
     label: DMP-MPC (paper) + escape + capture + DAgger
-    s1: {teacher: mpc, stage: dagger1, planner: {escape: true}}
+    s1: &s1_abl_dagger {teacher: mpc, stage: dagger1, planner: *s1_abl}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl4:
     label: DMP-MPC (paper) + escape + capture + DAgger + interleave
-    s1: {teacher: mpc, stage: dagger1, planner: {escape: true}}
+    s1: *s1_abl_dagger
     s2: {planner: mpc}
-    mc: {mode: mc, warm: false, handover: interleave, deadline_pace: 0.0, deadline_share: 0.0}
+    mc: {<<: *mc_paper, handover: interleave}
+  DMP-MPC-abl5:
+    label: "... + interleave + deadline rules"
+    s1: *s1_abl_dagger
+    s2: {planner: mpc}
+    mc: &mc_abl5 {mode: mc, warm: false, handover: interleave, path_floor: 0.0, quality_threshold: 0.0}
+  DMP-MPC-abl6:
+    label: "... + deadline rules + comfort"
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: *mc_abl5
+  DMP-MPC-abl7:
+    label: "... + comfort + path floor"
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: {<<: *mc_abl5, path_floor: 0.4}
 
 # The ablation table (reports/tables/ablation.*): these configurations in this
 # order, each adding one change to the one before (the first is the paper's,
 # the last ours); the table names each step's change from the resolved settings.
-ablation: [DMP-MPC-paper, DMP-MPC-abl1, DMP-MPC-abl2, DMP-MPC-abl3, DMP-MPC-abl4, DMP-MPC]
+ablation: [DMP-MPC-paper, DMP-MPC-abl1, DMP-MPC-abl2, DMP-MPC-abl3, DMP-MPC-abl4, DMP-MPC-abl5, DMP-MPC-abl6,
+           DMP-MPC-abl7, DMP-MPC]
 
 # Continual learning (paper §Continual learning, Table 4): the eval instances
 # shuffled once (seed) in `blocks` blocks; after each, S1 is relabelled in DAgger

@@ -28,6 +28,10 @@ configurations:
   DMP-MPC-abl2: null
   DMP-MPC-abl3: null
   DMP-MPC-abl4: null
+  DMP-MPC-abl5: null
+  DMP-MPC-abl6: null
+  DMP-MPC-abl7: null
+  DMP-MPC-e80: null
   DMP-CBF-Gate:
     label: DMP-CBF-Gate
     s1: {teacher: cbf, stage: dagger1}
