@@ -141,10 +141,11 @@ evaluate:
 # an entry, or drops one with `NAME: null`.
 configurations:
   # ours: DAgger-trained S1 with terminal capture, the escape tier and the
-  # filter's comfort preference; the MC interleaves S1 and S2 under deadline
-  # rules, stops a wandering S1 (path floor) and holds verified trajectories to
-  # a quality bar, polishing the ones below it with S2 (docs/dual.md; settings
-  # chosen on the probe split, docs/results.md)
+  # filter's comfort preference; the MC stops a wandering S1 (path floor) and
+  # holds verified trajectories to a quality bar, polishing the ones below it
+  # with S2; DMP-MPC interleaves S1 and S2 under deadline rules, DMP-CBF has the
+  # cheap CBF solve afresh (docs/dual.md; settings chosen on the probe split,
+  # docs/results.md)
   NN:
     label: NN
     compare: NN
@@ -162,7 +163,7 @@ configurations:
     compare: DMP-CBF
     s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: cbf}
-    mc: {mode: mc, warm: false, handover: interleave, path_floor: 0.6, quality_threshold: 0.6,
+    mc: {mode: mc, warm: false, handover: restart, path_floor: 0.6, quality_threshold: 0.6,
          quality_action: polish}
   DMP-MPC:
     label: DMP-MPC

@@ -373,6 +373,10 @@ class DualPlanner:
                     monitors.append(DetourMonitor(RouteProgress(route.points), self.path_floor, sc.start))
                 if monitors:
                     monitor = monitors[0] if len(monitors) == 1 else _first_reason(monitors)
+        elif self.path_floor > 0 and self.mode == "mc":  # restart: the path floor alone (S2 then solves afresh)
+            guide, _ = self._route(sc)
+            if guide is not None:
+                monitor = DetourMonitor(RouteProgress(guide.points), self.path_floor, sc.start)
         ro1 = self._call_s1(sc, budget_s, monitor)
         ok1, c1 = _score(sc, ro1)
         conf1 = float(ro1.confidence) if math.isfinite(float(ro1.confidence)) else 0.0
