@@ -18,6 +18,7 @@ from dualmp.planners.cbf import CBFPlanner
 from dualmp.planners.dual import DualPlanner
 from dualmp.planners.neural import NeuralPlanner, SafetyFilter
 from dualmp.planners.polish import PolishResult, low_clearance_stretches, polish, PolishSettings
+from dualmp.rollout import Rollout
 
 import quality_sample
 from test_dual import AROUND, THROUGH, Scripted, scenario, s1
@@ -211,3 +212,38 @@ def test_detour_monitor_stops_wandering_but_not_a_detour_along_the_route():
         DetourMonitor(RouteProgress(route), 1.0, route[0])
     with pytest.raises(ValueError):
         DualPlanner(None, None, path_floor=1.0)
+
+
+class Circler:
+    """A scripted S1 that circles (radius 0.8 m) near the start: the wandering the path floor stops."""
+
+    name, L = "NN", 20
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        return self.rollout(sc, budget_s)
+
+    def rollout(self, sc, budget_s=60.0, history=None, u_prev=None, monitor=None):
+        c = sc.start + np.array([0.0, -0.8])
+        xs, status = [sc.start.copy()], "timeout"
+        for t in range(1, sc.horizon + 1):
+            if monitor is not None and t % 4 == 0 and monitor(t, xs[-1]):
+                status = "stalled"
+                break
+            a = 0.2 * t
+            xs.append(c + 0.8 * np.array([np.sin(a), np.cos(a)]))
+        S = np.array(xs)
+        return Rollout(S, np.diff(S, axis=0) / sc.dt, status, "NN", 0.0, {}, "", "S1", 0.5)
+
+
+@pytest.mark.parametrize("handover", ["restart", "interleave"])
+def test_the_path_floor_stops_a_wandering_s1(handover):
+    sc = scenario()
+    sc.horizon = 400
+    runs = {}
+    for floor in (0.0, 0.6):
+        ro, out = DualPlanner(Circler(), CBFPlanner(), handover=handover, path_floor=floor).plan_with_outcome(sc)
+        assert out.solved_by == "S2" and verify(sc, ro.states).success
+        runs[floor] = out
+    # without the floor the circler runs out the horizon; with it, it is stopped (driven + the
+    # route's rest > the route / 0.6 after about 6 m of circling) and S2 takes over
+    assert runs[0.0].s1_status == "timeout" and runs[0.6].s1_status == "stalled"
