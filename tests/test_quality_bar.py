@@ -247,3 +247,30 @@ def test_the_path_floor_stops_a_wandering_s1(handover):
     # without the floor the circler runs out the horizon; with it, it is stopped (driven + the
     # route's rest > the route / 0.6 after about 6 m of circling) and S2 takes over
     assert runs[0.0].s1_status == "timeout" and runs[0.6].s1_status == "stalled"
+
+
+class CircleThenReach(Circler):
+    """Circles for 80 steps, then drives clear of the box to the goal: a verified but wandering rollout."""
+
+    def rollout(self, sc, budget_s=60.0, history=None, u_prev=None, monitor=None):
+        c = sc.start + np.array([0.0, -0.8])
+        xs = [sc.start.copy()] + [c + 0.8 * np.array([np.sin(0.2 * t), np.cos(0.2 * t)]) for t in range(1, 81)]
+        for w in (np.array([5.0, 0.0]), sc.goal):
+            n = int(np.ceil(np.linalg.norm(w - xs[-1]) / 0.15))
+            xs += list(np.linspace(xs[-1], w, n + 1)[1:])
+        status, why = "reached", ""
+        for t in range(4, len(xs), 4):
+            why = monitor(t, xs[t]) if monitor is not None else ""
+            if why:  # stopped as NeuralPlanner stops: status stalled, the monitor's reason as the error
+                xs, status = xs[: t + 1], "stalled"
+                break
+        S = np.array(xs)
+        return Rollout(S, np.diff(S, axis=0) / sc.dt, status, "NN", 0.0, {}, why, "S1", 0.5)
+
+
+def test_when_s2_fails_after_the_path_floor_stopped_s1_the_unmonitored_s1_is_returned():
+    sc = scenario()
+    s2 = Scripted("CBF", THROUGH, "collided")
+    ro, out = DualPlanner(CircleThenReach(), s2, handover="restart", path_floor=0.6).plan_with_outcome(sc)
+    assert out.s1_status == "stalled" and out.escalated and len(s2.calls) == 1
+    assert out.solved_by == "S1" and verify(sc, ro.states).success and "rerun unmonitored" in out.note

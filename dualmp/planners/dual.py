@@ -39,8 +39,8 @@ from ..metrics import correctness, quality, verify
 from ..scenario import Scenario
 from ..rollout import Rollout
 from ..routing import guidance_route
-from .handover import (DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index,
-                       residual_scenario, verified_prefix)
+from .handover import (DETOUR_REASON, DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index,
+                       handover_index, residual_scenario, verified_prefix)
 from .polish import PolishSettings, polish
 
 MODES = ("mc", "gate")
@@ -457,6 +457,18 @@ class DualPlanner:
             elif pre:
                 out.note = f"{pre}S2 from the start succeeded"
             return self._finish(ro2, ro1, "S2", ok2, c2, out)
+        if self.path_floor > 0 and ro1.error.startswith(DETOUR_REASON) and self.mode == "mc":
+            # the path floor stopped S1 and S2 failed too: S1's unmonitored rollout (what the MC
+            # without the floor would have judged) is the better bet than returning a failure
+            t3 = time.perf_counter()
+            again = self._call(self.s1, sc, max(budget_s - (t3 - t0), 0.0), None)
+            ok3, c3 = _score(sc, again)
+            if ok3:
+                out.note = f"{pre}S1 stopped by the path floor and S2 failed ({ro2.status}); S1 rerun unmonitored"
+                out.s1_steps, out.s2_steps = again.steps, 0
+                out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+                return self._finish(again, ro2, "S1", ok3, c3, out)
+            out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
         if c2 > best_c and ro2.status != "error" and ro2.steps > 0:
             out.note = (f"{pre}S1 rejected and S2 failed ({ro2.status}); returned the S2 rollout "
                         f"(correctness {c2:.3g} > {best_c:.3g})")

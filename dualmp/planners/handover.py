@@ -27,6 +27,7 @@ from ..metrics import verify
 from ..routing import Route, arc_lengths, point_at, project_window
 from ..scenario import Scenario
 
+DETOUR_REASON = "MC: projected eta_path"  # how a DetourMonitor's stop reason begins
 REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
 
 
@@ -165,7 +166,7 @@ class DetourMonitor:
         self.best = max(self.best, self.progress.update(x))
         total = self.driven + max(self.length - self.best, 0.0)
         if total > 0 and self.length / total < self.floor:
-            return (f"MC: projected eta_path {self.length / total:.2f} < {self.floor:g} (driven {self.driven:.1f} m, "
+            return (f"{DETOUR_REASON} {self.length / total:.2f} < {self.floor:g} (driven {self.driven:.1f} m, "
                     f"{self.best:.1f} of the route's {self.length:.1f} m covered; at step {T})")
         return ""
 
