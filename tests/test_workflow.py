@@ -102,6 +102,11 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     t1 = pd.read_csv(tmp_path / "reports/tables/table1.csv").set_index("name")
     assert list(t1.index) == planners
     assert (tmp_path / "reports/tables/comparison.md").exists()
+    # the runtime-quality figure: one row per configuration, the test overlay's tau sweep joined
+    pareto = pd.read_csv(tmp_path / "reports/tables/pareto.csv")
+    assert list(pareto["planner"]) == planners
+    assert set(pareto.loc[pareto["sweep"].notna(), "planner"]) == {"DMP-MPC-e60", "DMP-MPC-e70"}
+    assert pareto["on_front"].any() and (tmp_path / "reports/figures/pareto.png").stat().st_size > 1000
     # the configured DAgger round: one summary row per train instance, a fine-tuned model
     # per (family, teacher), and that model is the one the S1 configurations evaluate
     rounds = test_cfg["s1"]["dagger"]["rounds"]

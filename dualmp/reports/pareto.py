@@ -27,8 +27,9 @@ import pandas as pd  # noqa: E402
 from ..configurations import Configuration  # noqa: E402
 from .tables import _q, load_results, macro_bootstrap_ci, macro_point, write_text  # noqa: E402
 
-PARETO_COLUMNS = ("planner", "label", "kind", "sweep", "tau", "success_pct", "rt_mean_ms", "rt_mean_ms_lo",
-                  "rt_mean_ms_hi", "q_mean", "q_mean_lo", "q_mean_hi", "on_front", "families", "n_instances")
+PARETO_COLUMNS = ("planner", "label", "kind", "s2", "sweep", "tau", "success_pct", "rt_mean_ms", "rt_mean_ms_lo",
+                  "rt_mean_ms_hi", "q_mean", "q_mean_lo", "q_mean_hi", "on_front", "on_s2_front", "families",
+                  "n_instances")
 _TAU_KEYS = ("quality_threshold", "family_thresholds")
 
 
@@ -72,7 +73,8 @@ def pareto_table(results_dir: str | Path, families: Sequence[str], reg: Mapping[
         sweep = ""
         if counts[keys[n]] > 1:  # a τ sweep: named after its first member
             sweep = sweeps.setdefault(keys[n], n)
-        rows.append({"planner": n, "label": reg[n].label, "kind": reg[n].kind, "sweep": sweep, "tau": tau(reg[n]),
+        rows.append({"planner": n, "label": reg[n].label, "kind": reg[n].kind,
+                     "s2": reg[n].s2.name if reg[n].s2 is not None else "", "sweep": sweep, "tau": tau(reg[n]),
                      "success_pct": 100 * macro_point(ok, "mean"), "rt_mean_ms": macro_point(rt, "mean"),
                      **dict(zip(("rt_mean_ms_lo", "rt_mean_ms_hi"), macro_bootstrap_ci(rt, "mean"))),
                      "q_mean": macro_point(qs, "mean"),
@@ -80,6 +82,12 @@ def pareto_table(results_dir: str | Path, families: Sequence[str], reg: Mapping[
                      "families": " ".join(families), "n_instances": int(sum(len(x) for x in rt))})
     df = pd.DataFrame(rows)
     df["on_front"] = pareto_front(df["rt_mean_ms"].to_numpy(), df["q_mean"].to_numpy())
+    # the front of each System-2's world: the configurations with that S2, and S1 alone
+    df["on_s2_front"] = False
+    for s2 in sorted(set(df["s2"]) - {""}):
+        m = ((df["s2"] == s2) | (df["kind"] == "S1")).to_numpy()
+        df.loc[m & (df["s2"] == s2).to_numpy(), "on_s2_front"] = pareto_front(
+            df.loc[m, "rt_mean_ms"].to_numpy(), df.loc[m, "q_mean"].to_numpy())[(df.loc[m, "s2"] == s2).to_numpy()]
     return df[list(PARETO_COLUMNS)]
 
 
@@ -87,38 +95,55 @@ _COLOURS = {"S1": "tab:green", "S2": "tab:blue", "dual": "tab:orange"}
 
 
 def plot_pareto(df: pd.DataFrame, out_stem: str | Path) -> list[Path]:
-    """Mean runtime (log axis) against mean Q with both intervals; the front as a step
-    line; each τ sweep joined in τ order; every point labelled.  Writes .png and .pdf."""
+    """Mean runtime (log axis) against mean Q with both intervals; the overall front
+    (grey) and each System-2's own front (its configurations and S1 alone; dashed, in
+    its colour) as step lines; each τ sweep joined in τ order and labelled once.
+    Writes .png and .pdf."""
     out_stem = Path(out_stem)
     out_stem.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7.5, 5.2))
-    front = df[df["on_front"]].sort_values("rt_mean_ms")
-    if len(front):
-        ax.step(front["rt_mean_ms"], front["q_mean"], where="post", color="0.6", lw=1.0, zorder=1,
-                label="Pareto front")
-    for sweep, g in df[df["sweep"] != ""].groupby("sweep", sort=False):
+    fig, ax = plt.subplots(figsize=(8.0, 5.6))
+
+    def step(rows: pd.DataFrame, **kw) -> None:
+        rows = rows.sort_values("rt_mean_ms")
+        if len(rows):
+            ax.step(rows["rt_mean_ms"], rows["q_mean"], where="post", zorder=1, **kw)
+
+    step(df[df["on_front"]], color="0.55", lw=1.2, label="Pareto front (all)")
+    s2_colour = {"CBF": "tab:blue", "MPC": "tab:purple"}
+    for s2 in sorted(set(df["s2"]) - {""}):
+        own = df[(df["on_s2_front"]) | ((df["kind"] == "S1") & df["on_front"])]
+        step(own[(own["s2"] == s2) | (own["kind"] == "S1")], color=s2_colour.get(s2, "0.3"), lw=0.9, ls="--",
+             alpha=0.8, label=f"front with {s2}")
+    in_sweep = df["sweep"] != ""
+    for _, g in df[in_sweep].groupby("sweep", sort=False):
         g = g.sort_values("tau")
         ax.plot(g["rt_mean_ms"], g["q_mean"], "-", color="tab:red", lw=1.0, alpha=0.7, zorder=2)
         for r in g.itertuples(index=False):
-            ax.annotate(f"τ={r.tau:g}", (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(4, -9),
+            ax.annotate(f"τ={r.tau:g}", (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(3, -10),
                         fontsize=6, color="tab:red")
+        top = g.iloc[-1]
+        ax.annotate(f"τ sweep ({g.iloc[0].planner} … {top.planner})", (top.rt_mean_ms, top.q_mean),
+                    textcoords="offset points",
+                    xytext=(-10, 8), fontsize=6.5, color="tab:red", ha="right")
     for r in df.itertuples(index=False):
         c = _COLOURS.get(r.kind, "k")
+        front = r.on_front or r.on_s2_front
         ax.errorbar(r.rt_mean_ms, r.q_mean, xerr=[[r.rt_mean_ms - r.rt_mean_ms_lo], [r.rt_mean_ms_hi - r.rt_mean_ms]],
-                    yerr=[[r.q_mean - r.q_mean_lo], [r.q_mean_hi - r.q_mean]], fmt="o" if r.on_front else "s",
-                    ms=5 if r.on_front else 3.5, color=c, ecolor=c, elinewidth=0.7, capsize=2, zorder=3,
-                    mfc=c if r.on_front else "white")
-        ax.annotate(r.label, (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(4, 3), fontsize=6.5)
+                    yerr=[[r.q_mean - r.q_mean_lo], [r.q_mean_hi - r.q_mean]], fmt="o" if front else "s",
+                    ms=5 if front else 3.5, color=c, ecolor=c, elinewidth=0.7, capsize=2, zorder=3,
+                    mfc=c if front else "white")
+        if not r.sweep:
+            ax.annotate(r.label, (r.rt_mean_ms, r.q_mean), textcoords="offset points", xytext=(4, 3), fontsize=6.5)
     ax.set_xscale("log")
     ax.set_xlabel("mean planning runtime (ms, log scale; macro over families)")
     ax.set_ylabel("mean trajectory quality Q of successes (macro)")
     fams = df["families"].iloc[0] if len(df) else ""
-    ax.set_title(f"Runtime against quality, {fams} ({int(df['n_instances'].max()) if len(df) else 0} "
-                 "instances per configuration; 95 % CIs)", fontsize=8.5)
+    n = int(df["n_instances"].max()) if len(df) else 0
+    ax.set_title(f"Runtime against quality: {fams}, {n} instances per configuration, 95 % CIs", fontsize=8.5)
     for kind, c in _COLOURS.items():
         ax.plot([], [], "o", color=c, label={"S1": "System-1 alone", "S2": "System-2 alone",
                                              "dual": "dual process"}[kind])
-    ax.plot([], [], "o", color="k", label="on the front (filled)")
+    ax.plot([], [], "o", color="k", mfc="white", label="off every front (open)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
