@@ -62,9 +62,11 @@ def test_table_and_figure_from_result_files(tmp_path, paper_cfg):
     assert front == {"CBF": True, "MPC": False, "NN": True, "DMP-MPC": False, "DMP-MPC-q5": False,
                      "DMP-MPC-q7": False}
     assert set(t.loc[t["sweep"] != "", "planner"]) == {"DMP-MPC-q5", "DMP-MPC-q7"}
-    # within the MPC world every point is on its front (each buys quality with time); NN has no S2
+    # the MPC world (its configurations and S1 alone): NN (20 ms, 0.3) beats DMP-MPC (70 ms, 0.29), each
+    # other point buys quality with time; NN itself has no S2 front of its own
     s2front = dict(zip(t["planner"], t["on_s2_front"]))
-    assert s2front == {"NN": False, "CBF": True, "MPC": True, "DMP-MPC": True, "DMP-MPC-q5": True, "DMP-MPC-q7": True}
+    assert s2front == {"NN": False, "CBF": True, "MPC": True, "DMP-MPC": False, "DMP-MPC-q5": True,
+                       "DMP-MPC-q7": True}
     row = t.set_index("planner").loc["MPC"]
     assert row["rt_mean_ms_lo"] < row["rt_mean_ms"] < row["rt_mean_ms_hi"] and row["success_pct"] == 90.0
     paths = write_pareto(tmp_path / "res", ["LS", "BT"], reg, tmp_path / "pareto.csv", tmp_path / "fig" / "pareto",
