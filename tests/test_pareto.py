@@ -73,5 +73,7 @@ def test_table_and_figure_from_result_files(tmp_path, paper_cfg):
                          names)
     assert [p.name for p in paths] == ["pareto.csv", "pareto.png", "pareto.pdf"]
     assert all(p.stat().st_size > 1000 for p in paths[1:])
-    pd.testing.assert_frame_equal(pd.read_csv(paths[0]).drop(columns=["sweep"]),
-                                  t.drop(columns=["sweep"]).reset_index(drop=True), check_dtype=False)
+    text = ["s2", "sweep"]  # empty strings read back as NaN
+    back = pd.read_csv(paths[0])
+    back[text] = back[text].fillna("").astype(object)
+    pd.testing.assert_frame_equal(back, t.reset_index(drop=True).astype({c: object for c in text}), check_dtype=False)
