@@ -15,6 +15,12 @@ Metacognitive mode (``mode="mc"``, paper §The Metacognitive Module):
    is no proposal: the soft correctness would rank its lone start state above
    any partial S1 trajectory (the L1 length term penalises moving at all).
 
+Quality (ours, off by default): a path floor stops a wandering S1's first
+attempt; a verified S1 (or interleaved) trajectory below the quality bar
+(``quality_threshold`` τ, ``clearance_floor``) is polished by S2
+(``polish.polish``) or re-solved by S2 from the start, and the better of the
+two is returned (docs/dual.md).
+
 Gate mode (``mode="gate"``) is the authors' benchmark runner: S1, then S2
 whenever S1 fails verification, no budget check and S2's rollout returned.
 ``warm=True`` (DMP-Warm) passes the rejected S1 states to S2 as ``warm_start``.

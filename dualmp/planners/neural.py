@@ -37,6 +37,13 @@ trained policies tend to orbit the goal: within 2 m they spend 11–42 % of
 their steps, and most failures that come that close never land
 (docs/s1.md).
 
+Comfort preference (ours, ``comfort_margin`` > 0, off by default): the filter
+first looks for a step that keeps a band of that much disc gap (or, inside
+the band, does not go deeper), over all its tiers, and only when none does
+decides with the hard test as above; suspended after ``comfort_patience``
+steps without progress toward the goal (``SafetyFilter.choose_comfortable``,
+docs/s1.md).
+
 Early stops (besides goal, horizon and budget): "stalled" when the robot moved
 less than 0.15 m in 160 steps (as ``run_closed_loop``) and, only with
 ``progress_window=W`` (off by default, as in the paper), when it did not get
