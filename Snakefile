@@ -33,6 +33,7 @@ rule all:
         rules.s1_models.input,
         rules.tables.output,
         rules.table4.output,
+        rules.pareto.output,
         rules.family_figures.input,
         rules.report_files.input,
         rules.qcomponents.output,

@@ -176,6 +176,18 @@ def cmd_tables(a: argparse.Namespace) -> None:
     _log(f"wrote {len(paths)} table files under {a.out}")
 
 
+def cmd_pareto(a: argparse.Namespace) -> None:
+    from .configurations import registry
+    from .reports.pareto import write_pareto
+
+    cfg = cfgmod.load(a.config)
+    try:
+        paths = write_pareto(Path(a.results_dir), a.families, registry(cfg), Path(a.csv), Path(a.figure), a.planners)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
 def cmd_demos(a: argparse.Namespace) -> None:
     """Successful teacher rollouts -> one row per state-control pair."""
     import numpy as np
@@ -481,6 +493,12 @@ def cmd_bench(a: argparse.Namespace) -> None:
         if a.variants == BENCH_S2_VARIANTS:
             a.variants = None  # the hand-over defaults, not the S2 solver list
         run_handover(a, cfg, log=_log)
+    elif a.what == "quality":
+        from .bench_quality import DEFAULT_VARIANTS, run_quality
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = list(DEFAULT_VARIANTS)
+        run_quality(a, cfg, log=_log)
 
 
 TEACHER_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}
@@ -549,6 +567,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_tables)
 
+    s = sub.add_parser("pareto", help="mean runtime against mean Q per configuration (figure and CSV)")
+    s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the configuration registry")
+    s.add_argument("--families", nargs="+", required=True, help="families to average over")
+    s.add_argument("--planners", nargs="+", help="a subset of the registry's configurations (default: all)")
+    s.add_argument("--csv", default="reports/tables/pareto.csv", help="the plotted numbers (default reports/tables/pareto.csv)")
+    s.add_argument("--figure", default="reports/figures/pareto", help="path stem: writes .png and .pdf")
+    s.set_defaults(func=cmd_pareto)
+
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
     s.add_argument("--family", required=True, help="the family the results belong to")
     s.add_argument("--teacher", required=True, choices=["cbf", "mpc"], help="the S2 teacher that solved them")
@@ -600,7 +627,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover", "robust"], help="which benchmark")
+    s.add_argument("what", choices=["s2", "s1", "handover", "robust", "quality"], help="which benchmark")
     s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
@@ -608,15 +635,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.tight.robust_set)")
     s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
-                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'")
-    s.add_argument("--split", help="s1: the split (default eval); handover: the split to tune on (default probe)")
+                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
+                        "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object")
+    s.add_argument("--split", help="s1: the split (default eval); handover, quality: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
     s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1: the teachers' models to run (default both)")
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
     s.add_argument("--timeout", type=float, default=60.0, help="wall-clock seconds per instance (default 60)")
-    s.add_argument("--models-dir", default="data/models", help="s1: base models")
+    s.add_argument("--models-dir", default="data/models", help="s1, quality: the S1 models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)

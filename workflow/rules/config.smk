@@ -96,7 +96,8 @@ class RunConfig:
     """
 
     def __init__(self, cfg):
-        text = json.dumps(cfg, sort_keys=True, indent=1) + "\n"
+        # keys in the config's own order: the registry's order is the tables' row order
+        text = json.dumps(cfg, indent=1) + "\n"
         self.path = Path("logs/config") / f"{hashlib.sha256(text.encode()).hexdigest()[:16]}.json"
         # every Snakemake process (this one, and each cluster job's) writes the same
         # bytes; write-then-rename so a reader never sees half a file

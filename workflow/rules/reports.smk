@@ -234,6 +234,33 @@ rule tables:
         "--out reports/tables > {log} 2>&1"
 
 
+# The runtime-quality trade-off (issue 11): every configuration of the registry,
+# the quality-threshold sweeps joined in threshold order, the Pareto front.
+rule pareto:
+    input:
+        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+    output:
+        "reports/tables/pareto.csv",
+        report("reports/figures/pareto.png", caption="../report/pareto.rst", category="1 Main results",
+               labels={"paper label": "(ours) runtime-quality trade-off", "artefact": "pareto"}),
+        "reports/figures/pareto.pdf",
+    params:
+        config=RUN_CONFIG,
+        families=" ".join(FAMILIES),
+        registry=canon({n: c.settings() | {"label": c.label} for n, c in REGISTRY.items()}),
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
+    log:
+        "logs/reports/pareto.log",
+    shell:
+        "dualmp pareto --results-dir data/results --families {params.families} --config {params.config} "
+        "--csv reports/tables/pareto.csv --figure reports/figures/pareto > {log} 2>&1"
+
+
 # The tables in the HTML report: category, paper label of each.
 HTML_TABLES = {
     "table1": ("1 Main results", "tab:planner_configs"),
@@ -281,3 +308,4 @@ rule report_files:
         rules.family_figures.input,
         expand("reports/figures/quality_visuals_{p[0]}_{p[1]}.png", p=QUALITY_PAIRS),
         "reports/figures/success_runtime.png",
+        "reports/figures/pareto.png",

@@ -135,3 +135,4 @@ localrules:
     qcomponents,
     hyper_tables,
     compute_table,
+    pareto,

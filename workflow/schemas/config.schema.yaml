@@ -9,6 +9,7 @@ description: >-
 type: object
 additionalProperties: false
 definitions:
+  tau: {type: number, minimum: 0, maximum: 1}
   range:
     type: array
     items: {type: number}
@@ -75,7 +76,7 @@ definitions:
     additionalProperties: false
     required: [d, omega]
     properties: {d: {$ref: "#/definitions/range"}, omega: {$ref: "#/definitions/range"}}
-required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual]
+required: [families, splits, max_draws, robot, drift, family_params, s2, s1, continual, evaluate, dual, configurations]
 properties:
   families:
     type: array
@@ -278,6 +279,8 @@ properties:
           escape: {type: boolean}
           progress_window: {type: [integer, "null"], minimum: 1}
           progress_distance: {type: number, minimum: 0}
+          comfort_margin: {type: number, minimum: 0}
+          comfort_patience: {type: [integer, "null"], minimum: 0}
       dagger:
         type: object
         additionalProperties: false
@@ -396,3 +399,17 @@ properties:
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
       warm_confidence: {type: number, minimum: 0}
+      path_floor: {type: number, minimum: 0, exclusiveMaximum: 1}
+      quality_threshold: {type: number, minimum: 0, maximum: 1}
+      family_thresholds:
+        type: object
+        additionalProperties: false
+        description: "family -> quality threshold, over quality_threshold"
+        properties: {LS: {$ref: "#/definitions/tau"}, DC: {$ref: "#/definitions/tau"}, SW: {$ref: "#/definitions/tau"},
+                     MB: {$ref: "#/definitions/tau"}, LSM: {$ref: "#/definitions/tau"}, BT: {$ref: "#/definitions/tau"}}
+      clearance_floor: {type: number, minimum: 0}
+      quality_action: {enum: [escalate, polish]}
+      polish_gap: {type: number, exclusiveMinimum: 0}
+      polish_lead: {type: integer, minimum: 0}
+      polish_extra: {type: integer, minimum: 1}
+      polish_steps: {type: integer, minimum: 1}
