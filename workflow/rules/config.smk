@@ -78,7 +78,37 @@ def config_problems(cfg, schema):
     return lines
 
 
+def _reorder(d, ref):
+    """``d`` with its keys in ``ref``'s order, then its other keys in their own order."""
+    if not isinstance(d, dict):
+        return d
+    r = ref if isinstance(ref, dict) else {}
+    keys = [k for k in r if k in d] + [k for k in d if k not in r]
+    return {k: _reorder(d[k], r.get(k)) for k in keys}
+
+
+def _file_order():
+    """The keys in file order: config/config.yaml, then each overlay's new keys.  Snakemake
+    puts a --configfile overlay's keys first when it merges; the order matters (the
+    registry's order is the tables' row order)."""
+    base = Path(workflow.basedir, "config/config.yaml").resolve()
+    ref = {}
+    for f in [base] + [Path(p) for p in workflow.configfiles if Path(p).resolve() != base]:
+        ref = _merge_keys(ref, yaml.safe_load(Path(f).read_text()) or {})
+    return ref
+
+
+def _merge_keys(base, over):
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge_keys(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 _apply_overrides(config, workflow.config_settings.config or {})
+_ordered = _reorder(config, _file_order())
+config.clear()
+config.update(_ordered)
 _problems = config_problems(config, yaml.safe_load(Path(workflow.basedir, "workflow/schemas/config.schema.yaml").read_text()))
 if _problems:
     raise ValueError("dualmp: the config is invalid:\n  " + "\n  ".join(_problems))
