@@ -104,7 +104,8 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
                     "configurations:\n  CI-ONLY:\n    label: CBF (overlay only)\n    s2: {planner: cbf, settings: "
                     "{margin: 0.15}}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
-    reg = registry(cfgmod.load([tmp_path / "config/config.yaml", tmp_path / "config/test.yaml", over]))
+    merged = cfgmod.load([tmp_path / "config/config.yaml", tmp_path / "config/test.yaml", over])
+    reg = registry(merged)
     planners = list(reg)
     assert {"NN-paper", "DMP-MPC-paper", "DMP-Warm-paper", "CI-ONLY", "DMP-CBF-Gate"} <= set(planners)
     t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")
@@ -164,7 +165,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert sorted(zip(t4["family"], t4["teacher"])) == sorted((f, t) for f in ("LS", "BT") for t in ("cbf", "mpc"))
     for what in ("success", "quality"):
         assert (tmp_path / f"reports/figures/continual_{what}.png").stat().st_size > 1000
-    _check_report_artefacts(tmp_path, test_cfg, planners, ("LS", "BT"))
+    _check_report_artefacts(tmp_path, merged, planners, ("LS", "BT"))
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
