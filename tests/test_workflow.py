@@ -171,15 +171,19 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
     # a --config override reruns exactly the steps that read the value (and what follows
     # them): the metacognitive controller's threshold only the DMP evaluations ...
+    # (and the hyperparameter tables, which print both sections)
+    shards = merged["evaluate"]["shards"]
+    duals = [n for n, c in reg.items() if c.kind == "dual"]
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "dual={threshold: 0.9}").stdout
-    assert _param_reruns(dry) == {"evaluate_shard"}, dry[-2000:]
+    assert _param_reruns(dry) == {"evaluate_shard", "hyper_tables"}, dry[-2000:]
     evals = _jobs(dry, "evaluate_shard")
-    assert len(evals) == 2 * 3 * 2 and all("planner=DMP-" in w for w in evals), evals
+    assert len(evals) == len(duals) * 2 * shards and all(
+        any(f"planner={n}," in w or w.endswith(f"planner={n}") for n in duals) for w in evals), evals
     assert not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
     # ... the S2 timeout every solve from the bootstrap on, never the instance sets
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
-    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard"}, dry[-2000:]
-    assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == 2 * 6 * 2
+    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard", "hyper_tables"}, dry[-2000:]
+    assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == len(reg) * 2 * shards
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
     before = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
