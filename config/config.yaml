@@ -190,6 +190,15 @@ configurations:
     s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: mpc}
     mc: *mc_ours_mpc
+  # (ours, issue 13) both S2s under one MC: DMP-CBF's S1 and MC, and per escalated instance
+  # the S2 with the least expected time per success within the budget, from models of each
+  # S2's success and time by difficulty fitted on the train split (data/portfolio/), then
+  # the other when the first fails and it often solves what the first cannot (docs/dual.md)
+  DMP-Portfolio:
+    label: DMP-Portfolio
+    s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
+    s2: {planner: portfolio, solvers: [cbf, mpc]}
+    mc: *mc_ours_cbf
   # the runtime-quality trade-off (reports/figures/pareto.png): DMP-MPC with S2 solving
   # from the start every verified trajectory below tau (escalate), for three tau
   DMP-MPC-e60:

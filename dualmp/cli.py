@@ -95,7 +95,7 @@ def _write_parquet(df, path: str) -> None:
     write_parquet(df, path)
 
 
-def _build_planner(name: str, cfg: dict, model: str | None):
+def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None = None):
     """The planner named ``name``: a configuration of the config's registry, else one of the
     single systems (NN, CBF, MPC) with the config's default settings (the bootstrap
     teachers and the continual-learning probes).  Returns (planner, settings hash)."""
@@ -105,7 +105,7 @@ def _build_planner(name: str, cfg: dict, model: str | None):
     try:
         reg = registry(cfg) if cfg.get("configurations") else {}
         if name in reg:
-            return reg[name].build(model), reg[name].settings_hash
+            return reg[name].build(model, portfolio), reg[name].settings_hash
         if name in SINGLE_SYSTEMS:
             return make_planner(name, cfg, model), ""
     except (ValueError, FileNotFoundError) as exc:  # ConfigurationError is a ValueError
@@ -123,7 +123,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
 
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
-    planner, config_hash = _build_planner(a.planner, cfg, a.model)
+    planner, config_hash = _build_planner(a.planner, cfg, a.model, a.portfolio)
     scenarios = _load_scenarios(a.instances, a.index, a.shard, cfg.get("robot"))
     if hasattr(planner, "prepare"):
         t = planner.prepare()
@@ -133,6 +133,32 @@ def cmd_solve(a: argparse.Namespace) -> None:
     if a.trajectories:
         _write_parquet(trajs, a.trajectories)
     _log(f"{a.planner}: {int(results['success'].sum())}/{len(results)} strict successes -> {a.out}")
+
+
+def cmd_portfolio(a: argparse.Namespace) -> None:
+    """The portfolio MC's model table: train-split features and each solver's outcome."""
+    import pandas as pd
+
+    from .portfolio import fit_table
+    from .scenario import read_instances, read_table
+
+    cfg = cfgmod.load(a.config) if a.config else {}
+    scenarios = _load_scenarios(a.instances, None, None, cfg.get("robot"))
+    if any(sc.split != "train" for sc in scenarios):
+        raise CLIError(f"{a.instances}: the portfolio model is fitted on the train split only")
+    results = {}
+    for solver, paths in (("cbf", a.cbf), ("mpc", a.mpc)):
+        if paths:
+            results[solver] = pd.concat([read_table(p, ("instance_id", "success", "runtime_ms"), "result")
+                                         for p in paths], ignore_index=True)
+    if not results:
+        raise CLIError("give the results of at least one solver (--cbf, --mpc)")
+    try:
+        table = fit_table(scenarios, results)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(table, a.out)
+    _log(f"portfolio table: {len(table)} train instances, solvers {', '.join(results)} -> {a.out}")
 
 
 def cmd_gather(a: argparse.Namespace) -> None:
@@ -541,6 +567,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a configuration of the config's registry (NN, DMP-MPC, DMP-MPC-paper, ...), or one of "
                         "NN / CBF / MPC alone with the config's default settings")
     s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
+    s.add_argument("--portfolio", help="the portfolio model table of a configuration with a portfolio of S2s "
+                                       "(dualmp portfolio; data/portfolio/FAMILY.parquet)")
     s.add_argument("--index", type=int, help="solve only this instance")
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
@@ -549,6 +577,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="results Parquet")
     s.add_argument("--trajectories", help="trajectories Parquet")
     s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("portfolio", help="the portfolio MC's model table: each S2's train-split outcomes by difficulty")
+    s.add_argument("--instances", required=True, help="the family's train instances (the bootstrap's)")
+    s.add_argument("--cbf", nargs="+", help="CBF result shards on them (data/bootstrap/FAMILY/cbf/results_K.parquet)")
+    s.add_argument("--mpc", nargs="+", help="MPC result shards on them (data/bootstrap/FAMILY/mpc/results_K.parquet)")
+    s.add_argument("--config", nargs="+", help=CONFIG_HELP + ": the robot of YAML/JSON instance files")
+    s.add_argument("--out", required=True, help="the model table Parquet (docs/data.md)")
+    s.set_defaults(func=cmd_portfolio)
 
     s = sub.add_parser("gather", help="join evaluation shards into one file per (family, planner)")
     s.add_argument("--instances", required=True, help="the instance file the shards cover")

@@ -35,6 +35,8 @@ STAGE_RE = re.compile(r"^(base|dagger([1-9][0-9]*))$")
 _TOP_KEYS = {"label", "compare", "s1", "s2", "mc"}
 _S1_KEYS = {"teacher", "stage", "planner"}
 _S2_KEYS = {"planner", "settings"}
+PORTFOLIO = "portfolio"  # s2.planner of a portfolio of S2s (issue 13)
+_PORTFOLIO_KEYS = {"planner", "solvers", "settings", "options"}
 _MC_KEYS = {"mode", "warm"}  # plus the fields of DualSettings
 
 
@@ -58,6 +60,25 @@ class S2Spec:
     def name(self) -> str:
         return S2_PLANNERS[self.planner]
 
+    def build(self) -> Any:
+        from .solve import make_planner
+
+        return make_planner(self.name, {"s2": {self.planner: dict(self.settings)}})
+
+
+@dataclass(frozen=True)
+class PortfolioSpec:
+    """Several S2s and the portfolio MC's options; a class of its own so that every
+    single-S2 configuration's resolved settings (and ``settings_hash``) stay as they were."""
+
+    solvers: tuple[S2Spec, ...]  # in the configured order: the first is the primary S2
+    options: dict = field(default_factory=dict)  # resolved PortfolioSettings
+    planner: str = PORTFOLIO
+
+    @property
+    def name(self) -> str:
+        return "+".join(s.name for s in self.solvers)
+
 
 @dataclass(frozen=True)
 class MCSpec:
@@ -71,7 +92,7 @@ class Configuration:
     name: str
     label: str
     s1: S1Spec | None = None
-    s2: S2Spec | None = None
+    s2: S2Spec | PortfolioSpec | None = None
     mc: MCSpec | None = None
     compare: str | None = None  # the paper's Table-1 row our numbers are set beside
 
@@ -95,6 +116,10 @@ class Configuration:
         """The S1 checkpoint this configuration evaluates on ``family`` (None without S1)."""
         return None if self.s1 is None else f"{models_dir}/{family}/{self.s1.teacher}/{self.s1.stage}.pt"
 
+    def portfolio_path(self, family: str, portfolio_dir: str = "data/portfolio") -> str | None:
+        """The portfolio model table this configuration evaluates with (None without a portfolio)."""
+        return f"{portfolio_dir}/{family}.parquet" if isinstance(self.s2, PortfolioSpec) else None
+
     def with_mc(self, **overrides: Any) -> "Configuration":
         """The same configuration with some MC settings changed (benchmarks of hand-over variants)."""
         if self.mc is None:
@@ -110,12 +135,15 @@ class Configuration:
             raise ConfigurationError(f"configuration {self.name!r} has no System-1 to override")
         return replace(self, s1=replace(self.s1, planner=_s1_options(self.name, {**self.s1.planner, **options})))
 
-    def build(self, model: Any = None) -> Any:
+    def build(self, model: Any = None, portfolio: Any = None) -> Any:
         """The planner: NeuralPlanner, CBFPlanner / MPCPlanner, or DualPlanner over both.
-        ``model`` is the S1 checkpoint (a path, or a dict teacher -> path)."""
+        ``model`` is the S1 checkpoint (a path, or a dict teacher -> path); ``portfolio``
+        the portfolio model table (a path) of a configuration with a portfolio of S2s."""
         from .solve import make_planner
 
         s1 = s2 = None
+        if isinstance(self.s2, PortfolioSpec):
+            return self._build_portfolio(model, portfolio)
         if self.s1 is not None:
             path = model.get(self.s1.teacher) if isinstance(model, Mapping) else model
             if not path:
@@ -124,12 +152,31 @@ class Configuration:
                                  f"--model {self.model_path('FAMILY')}")
             s1 = make_planner("NN", {"s1": {"planner": dict(self.s1.planner)}}, str(path))
         if self.s2 is not None:
-            s2 = make_planner(self.s2.name, {"s2": {self.s2.planner: dict(self.s2.settings)}})
+            s2 = self.s2.build()
         if self.mc is None:
             return s1 if s1 is not None else s2
         from .planners.dual import DualPlanner
 
         return DualPlanner(s1, s2, mode=self.mc.mode, warm=self.mc.warm, name=self.name, **self.mc.settings)
+
+
+    def _build_portfolio(self, model: Any, table: Any) -> Any:
+        from .planners.dual import DualPlanner
+        from .planners.portfolio import Portfolio, PortfolioSettings
+        from .portfolio import PortfolioModel
+
+        if not table:
+            raise ValueError(f"configuration {self.name} needs its portfolio model table, e.g. "
+                             f"--portfolio {self.portfolio_path('FAMILY')}")
+        opts = PortfolioSettings(**self.s2.options)
+        fitted = PortfolioModel.load(table, neighbours=opts.neighbours, time_quantile=opts.time_quantile)
+        missing = [s.planner for s in self.s2.solvers if s.planner not in fitted.solvers()]
+        if missing:
+            raise ValueError(f"portfolio model table {table} has no results of {', '.join(missing)}")
+        solvers = {s.planner: S2Spec.build(s) for s in self.s2.solvers}
+        s1 = replace(self, s2=None, mc=None).build(model)
+        return DualPlanner(s1, None, mode=self.mc.mode, warm=self.mc.warm, name=self.name,
+                           portfolio=Portfolio(solvers, fitted, opts), **self.mc.settings)
 
 
 # ---------------------------------------------------------------- resolving the config
@@ -182,6 +229,33 @@ def _section(name: str, entry: Mapping, key: str) -> Mapping | None:
     return v
 
 
+def _s2_spec(name: str, planner: str, overrides: Mapping | None, cfg: Mapping) -> S2Spec:
+    base = dict((cfg.get("s2") or {}).get(planner) or {})
+    return S2Spec(planner, _s2_settings(name, planner, {**base, **(overrides or {})}))
+
+
+def _portfolio(name: str, s2e: Mapping, cfg: Mapping) -> PortfolioSpec:
+    """``s2: {planner: portfolio, solvers: [cbf, mpc], settings: {cbf: {...}}, options: {...}}``:
+    each solver's settings over ``s2.<solver>``, the options of ``PortfolioSettings``."""
+    from .planners.portfolio import PortfolioSettings
+
+    _unknown(name, "s2.", s2e, _PORTFOLIO_KEYS)
+    solvers = s2e.get("solvers")
+    if not isinstance(solvers, list) or not solvers or len(set(solvers)) != len(solvers) \
+            or any(s not in S2_PLANNERS for s in solvers):
+        raise _fail(name, "s2.solvers", f"must list distinct solvers of {', '.join(S2_PLANNERS)} (got {solvers!r})")
+    settings = _section(name, s2e, "settings") or {}
+    _unknown(name, "s2.settings.", settings, set(solvers))
+    opts = _section(name, s2e, "options") or {}
+    known = {f.name for f in fields(PortfolioSettings)}
+    _unknown(name, "s2.options.", opts, known)
+    try:
+        options = asdict(PortfolioSettings(**opts))
+    except (TypeError, ValueError) as exc:
+        raise _fail(name, "s2.options", str(exc)) from None
+    return PortfolioSpec(tuple(_s2_spec(name, s, _section(name, settings, s), cfg) for s in solvers), options)
+
+
 def dagger_rounds(cfg: Mapping) -> int:
     return int(((cfg.get("s1") or {}).get("dagger") or {}).get("rounds", 0))
 
@@ -217,13 +291,14 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
             raise _fail(name, "s1.stage", f"{stage} is not built: s1.dagger.rounds is {rounds}")
         opts = {**((cfg.get("s1") or {}).get("planner") or {}), **(_section(name, s1e, "planner") or {})}
         s1 = S1Spec(teacher, str(stage), _s1_options(name, opts))
-    if s2e is not None:
+    if s2e is not None and s2e.get("planner") == PORTFOLIO:
+        s2 = _portfolio(name, s2e, cfg)
+    elif s2e is not None:
         _unknown(name, "s2.", s2e, _S2_KEYS)
         planner = s2e.get("planner")
         if planner not in S2_PLANNERS:
             raise _fail(name, "s2.planner", f"missing or not one of {', '.join(S2_PLANNERS)} (got {planner!r})")
-        base = dict((cfg.get("s2") or {}).get(planner) or {})
-        s2 = S2Spec(planner, _s2_settings(name, planner, {**base, **(_section(name, s2e, "settings") or {})}))
+        s2 = _s2_spec(name, planner, _section(name, s2e, "settings"), cfg)
     if s1 is not None and s2 is not None:
         if mce is None:
             raise _fail(name, "mc", "a configuration with both s1 and s2 needs its metacognitive controller "
@@ -241,6 +316,8 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
         except TypeError as exc:
             raise _fail(name, "mc", str(exc)) from None
         mc = MCSpec(mce["mode"], mce["warm"], settings)
+        if isinstance(s2, PortfolioSpec) and mc.mode != "mc":
+            raise _fail(name, "mc.mode", "a portfolio of S2s needs the metacognitive controller (mc), not the gate")
         try:  # the DualPlanner's own checks (ranges, combinations), without building S1 or S2
             from .planners.dual import DualPlanner
 

@@ -48,6 +48,7 @@ from ..routing import guidance_route
 from .handover import (DETOUR_REASON, DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index,
                        handover_index, residual_scenario, verified_prefix)
 from .polish import PolishSettings, polish
+from .portfolio import Portfolio
 
 MODES = ("mc", "gate")
 HANDOVERS = ("restart", "interleave")
@@ -229,7 +230,7 @@ class DualPlanner:
                  warm_confidence: float = 0.0, path_floor: float = 0.0, quality_threshold: float = 0.0,
                  family_thresholds: dict | None = None, clearance_floor: float = 0.0,
                  quality_action: str = "escalate", polish_gap: float = 0.2, polish_lead: int = 5,
-                 polish_extra: int = 30, polish_steps: int = 200) -> None:
+                 polish_extra: int = 30, polish_steps: int = 200, portfolio: Portfolio | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -278,7 +279,10 @@ class DualPlanner:
             raise ValueError("polish_gap must be > 0 m, polish_lead >= 0, polish_extra and polish_steps >= 1")
         self.polish_settings = PolishSettings(gap=max(float(polish_gap), self.clearance_floor), lead=int(polish_lead),
                                               extra=int(polish_extra), max_steps=int(polish_steps))
-        self.s1, self.s2 = s1, s2
+        if portfolio is not None and mode != "mc":
+            raise ValueError("a portfolio of S2s needs the metacognitive controller (mode mc), not the gate")
+        self.portfolio = portfolio  # (ours, issue 13) several S2s and the learnt choice between them
+        self.s1, self.s2 = s1, (portfolio.primary if portfolio is not None and s2 is None else s2)
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
         if not warm_confidence >= 0:
             raise ValueError(f"warm_confidence must be >= 0, got {warm_confidence}")
@@ -346,12 +350,13 @@ class DualPlanner:
         return self.warm and confidence >= self.warm_confidence
 
     def _prepare_s2(self, sc: Scenario) -> None:
-        prep = getattr(self.s2, "prepare", None)
-        if callable(prep):
-            try:
-                prep(sc.dt)
-            except Exception:  # S2's own plan() reports a failed build as an error rollout
-                pass
+        for s2 in (self.portfolio.planners.values() if self.portfolio is not None else [self.s2]):
+            prep = getattr(s2, "prepare", None)
+            if callable(prep):
+                try:
+                    prep(sc.dt)
+                except Exception:  # S2's own plan() reports a failed build as an error rollout
+                    pass
 
     def _route(self, sc: Scenario):
         """S2's guidance route for this query (cached on the scenario, so S2's own
@@ -436,9 +441,14 @@ class DualPlanner:
         remaining = budget_s - (time.perf_counter() - t0)
         out.remaining_s, out.s2_observations = remaining, model.n
         out.s2_estimate_s = math.nan if est is None else est
+        order = []
         if self.mode == "mc":
             reason = ""
-            if remaining <= 0:
+            if self.portfolio is not None:  # the learnt per-solver times decide, and which S2
+                order, reason = self.portfolio.choose(sc, remaining, self.budget_factor)
+                if order and order[0].time_s is not None:
+                    out.s2_estimate_s = order[0].time_s
+            elif remaining <= 0:
                 reason = f"no budget left after S1 ({remaining:.3g} s)"
             elif est is not None and remaining < self.budget_factor * est:
                 reason = (f"remaining budget {remaining:.3g} s < expected S2 time "
@@ -456,14 +466,21 @@ class DualPlanner:
         out.s1_ms = 1e3 * (t1 - t0) - out.s2_ms
         warm = np.array(ro1.states, dtype=float) if self._warm_from(conf1) and len(ro1.states) > 1 else None
         out.escalated, out.warm_started = True, warm is not None
-        ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
-        ok2, c2 = _score(sc, ro2)
+        primary, run, note0 = True, None, out.note
+        if self.portfolio is not None:
+            run = self.portfolio.first(sc, order, remaining, warm, self._call, _score)
+            ro2, ok2, c2 = run.rollout, run.ok, run.correctness
+            primary = run.solver == next(iter(self.portfolio.planners))
+            out.note = "; ".join(v for v in (note0, run.note) if v)
+        else:
+            ro2 = self._call(self.s2, sc, max(remaining, 0.0), warm)
+            ok2, c2 = _score(sc, ro2)
         t2 = time.perf_counter()
         out.s2_ms += 1e3 * (t2 - t1)
         out.s2_status, out.s2_correctness = ro2.status, c2
         comp_steps = (out.s1_steps, out.s2_steps)
         out.s1_steps, out.s2_steps = 0, ro2.steps
-        if ok2:
+        if ok2 and primary:  # the models are of this planner's (primary) S2
             model.observe(D, t2 - t1)
             self.step_model(sc.family).observe(D, float(ro2.steps))
 
@@ -486,6 +503,17 @@ class DualPlanner:
                 out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
                 return self._finish(again, ro2, "S1", ok3, c3, out)
             out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+        if run is not None and len(self.portfolio.planners) > 1:  # the other S2, after S1's cheaper rerun
+            t4 = time.perf_counter()
+            run = self.portfolio.second(sc, order, run, budget_s - (t4 - t0), warm, self._call, _score)
+            out.s2_ms += 1e3 * (time.perf_counter() - t4)
+            out.s1_ms = 1e3 * (time.perf_counter() - t0) - out.s2_ms
+            ro2, ok2, c2 = run.rollout, run.ok, run.correctness
+            out.s2_status, out.s2_correctness, out.s2_steps = ro2.status, c2, ro2.steps
+            pre = "; ".join(v for v in (note0, run.note) if v) + "; "
+            if c2 >= self.threshold:
+                out.note = f"{pre}S2 from the start succeeded"
+                return self._finish(ro2, ro1, "S2", ok2, c2, out)
         if c2 > best_c and ro2.status != "error" and ro2.steps > 0:
             out.note = (f"{pre}S1 rejected and S2 failed ({ro2.status}); returned the S2 rollout "
                         f"(correctness {c2:.3g} > {best_c:.3g})")

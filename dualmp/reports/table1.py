@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..configurations import Configuration
+from ..configurations import Configuration, PortfolioSpec
 from ..io import write_text
 from .tables import _md_table, _tex_escape, _tex_table, _write
 
@@ -29,7 +29,9 @@ def describe(c: Configuration) -> dict[str, str]:
             opts.append(f"progress stop {o['progress_window']} steps")
         s1 = f"Neural policy ({c.s1.teacher.upper()}-taught, {c.s1.stage}; {', '.join(opts)})"
     if c.s2 is not None:
-        s2 = c.s2.name + (f" ({c.s2.settings['solver']})" if c.s2.planner == "mpc" else "")
+        one = lambda s: s.name + (f" ({s.settings['solver']})" if s.planner == "mpc" else "")  # noqa: E731
+        s2 = (f"portfolio of {', '.join(one(s) for s in c.s2.solvers)}, chosen per instance"
+              if isinstance(c.s2, PortfolioSpec) else one(c.s2))
         if c.mc is not None and c.mc.warm:
             s2 += ", S1 warm start"
     if c.mc is not None:

@@ -39,6 +39,12 @@ def s1_model(w):
     return [] if path is None else [path]
 
 
+def portfolio_table(w):
+    """The portfolio model table a configuration with a portfolio of S2s evaluates with."""
+    path = REGISTRY[w.planner].portfolio_path(w.family)
+    return [] if path is None else [path]
+
+
 # Helpers of the stage files (kept here: `snakemake --lint` wants rules and
 # functions in separate files).
 def _dagger_cfg():

@@ -8,15 +8,41 @@ wildcard_constraints:
     planner="|".join(re.escape(p) for p in PLANNERS),
 
 
+rule portfolio_model:
+    # the portfolio MC's model of each S2 by difficulty: the train split's bootstrap
+    # results of both teachers (no eval data), docs/dual.md
+    input:
+        instances="data/instances/{family}/train.parquet",
+        cbf=expand("data/bootstrap/{{family}}/cbf/results_{k}.parquet", k=range(BOOT_SHARDS)),
+        mpc=expand("data/bootstrap/{{family}}/mpc/results_{k}.parquet", k=range(BOOT_SHARDS)),
+    output:
+        "data/portfolio/{family}.parquet",
+    params:
+        config=RUN_CONFIG,
+    threads: 1
+    resources:
+        mem_mb=MEM_SMALL,
+        runtime=MIN_RUNTIME,
+    conda:
+        "../envs/dualmp.yaml"
+    log:
+        "logs/portfolio/{family}.log",
+    shell:
+        "dualmp portfolio --instances {input.instances} --cbf {input.cbf} --mpc {input.mpc} "
+        "--config {params.config} --out {output} > {log} 2>&1"
+
+
 rule evaluate_shard:
     input:
         instances="data/instances/{family}/eval.parquet",
         model=s1_model,
+        portfolio=portfolio_table,
     output:
         results="data/eval/{family}/{planner}/results_{shard}.parquet",
         trajectories="data/eval/{family}/{planner}/trajectories_{shard}.parquet",
     params:
         model=lambda w, input: f"--model {input.model[0]}" if input.model else "",
+        portfolio=lambda w, input: f"--portfolio {input.portfolio[0]}" if input.portfolio else "",
         nshards=EVAL_SHARDS,
         # rerun triggers: this configuration's resolved settings (its registry entry
         # over the config's defaults) and the timeout
@@ -34,7 +60,7 @@ rule evaluate_shard:
     benchmark:
         "benchmarks/eval/{family}/{planner}/shard_{shard}.tsv"
     shell:
-        "dualmp solve --instances {input.instances} --planner {wildcards.planner} {params.model} "
+        "dualmp solve --instances {input.instances} --planner {wildcards.planner} {params.model} {params.portfolio} "
         "--shard {wildcards.shard}/{params.nshards} --config {params.config} --threads {threads} "
         "--out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
 

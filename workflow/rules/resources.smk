@@ -125,6 +125,7 @@ def planner_kind(wildcards):
 localrules:
     demos,
     gather_eval,
+    portfolio_model,
     continual_probe,
     table4,
     tables,
