@@ -2,6 +2,7 @@
 within the budget, the second try, and that with one S2 it is the single-S2 MC."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
@@ -13,6 +14,7 @@ from dualmp.dynamics import Drift
 from dualmp.metrics import difficulty
 from dualmp.planners.cbf import CBFPlanner
 from dualmp.planners.dual import DualPlanner
+from dualmp.planners.handover import DETOUR_REASON
 from dualmp.planners.neural import NeuralPlanner
 from dualmp.planners.portfolio import Portfolio, PortfolioSettings
 from dualmp.portfolio import FEATURES, PORTFOLIO_COLUMNS, PortfolioModel, fit_table, instance_features
@@ -112,6 +114,33 @@ def test_the_cheaper_bet_first_and_the_other_when_it_fails():
     cbf, mpc = Scripted("CBF", HALFWAY, "timeout"), Scripted("MPC", AROUND, "reached")
     dual(rows, cbf, mpc, second_try=False).plan_with_outcome(scenario(), 60.0)
     assert len(cbf.calls) == 1 and not mpc.calls
+
+
+class Floored(Scripted):
+    """S1 stopped by the path floor on its first call; its unmonitored rerun reaches the goal."""
+
+    def plan(self, sc, budget_s: float = 60.0, warm_start=None):
+        ro = super().plan(sc, budget_s, warm_start)
+        if len(self.calls) == 1:
+            return replace(ro, states=HALFWAY, controls=np.diff(HALFWAY, axis=0) / sc.dt, status="stalled",
+                           error=f"{DETOUR_REASON} 0.3 < floor 0.6")
+        return ro
+
+
+def test_the_second_s2_comes_after_s1s_cheaper_rerun():
+    rows = [{"cbf_success": False, "cbf_ms": 10.0, "mpc_success": True, "mpc_ms": 300.0}]
+    cbf, mpc = Scripted("CBF", HALFWAY, "timeout"), Scripted("MPC", AROUND, "reached")
+    dp = dual(rows, cbf, mpc)
+    dp.s1, dp.path_floor = Floored("NN", AROUND, "reached", "S1"), 0.6
+    ro, out = dp.plan_with_outcome(scenario(), 60.0)
+    assert len(dp.s1.calls) == 2 and len(cbf.calls) == 1 and not mpc.calls  # the rerun solved it
+    assert out.solved_by == "S1" and "S1 rerun unmonitored" in out.note
+    # when the rerun fails too, the other S2 is tried
+    dp = dual(rows, Scripted("CBF", HALFWAY, "timeout"), mpc)
+    dp.s1, dp.path_floor = Floored("NN", HALFWAY, "stalled", "S1"), 0.6
+    ro, out = dp.plan_with_outcome(scenario(), 60.0)
+    assert len(dp.s1.calls) == 2 and len(mpc.calls) == 1 and out.solved_by == "S2"
+    assert out.note.endswith("then MPC (p 0.67, 300 ms) (reached); S2 from the start succeeded")
 
 
 @settings(max_examples=40, deadline=None)
