@@ -154,10 +154,10 @@ def test_never_calls_an_s2_whose_predicted_time_exceeds_the_remaining_budget(t_c
     for s2, t in ((cbf, t_cbf), (mpc, t_mpc)):
         for call in s2.calls:
             assert t <= call["budget_s"]  # the budget the MC left it when it called
+    if min(t_cbf, t_mpc) <= 0.5 * budget:  # one fits (the scripted S1 takes far less than the rest)
+        assert out.escalated and cbf.calls + mpc.calls
     if not cbf.calls and not mpc.calls:
-        assert out.s2_skipped and "predicted S2 time" in out.skip_reason or "no budget" in out.skip_reason
-    elif min(t_cbf, t_mpc) <= 0.5 * budget:  # a fitting solver is called (S1 takes far less than the rest)
-        assert out.escalated
+        assert out.s2_skipped and ("predicted S2 time" in out.skip_reason or "no budget" in out.skip_reason)
 
 
 # ---------------------------------------------------------------- one S2: the single-S2 MC
