@@ -21,6 +21,11 @@ attempt; a verified S1 (or interleaved) trajectory below the quality bar
 (``polish.polish``) or re-solved by S2 from the start, and the better of the
 two is returned (docs/dual.md).
 
+Portfolio (ours, issue 13): given a ``Portfolio`` of S2s, step 2 asks its learnt
+models which S2 to call within the remaining budget (their predicted times replace
+the online time model there), and the other may follow when the first fails
+(``planners/portfolio.py``); the first S2 listed is ``self.s2`` for everything else.
+
 Gate mode (``mode="gate"``) is the authors' benchmark runner: S1, then S2
 whenever S1 fails verification, no budget check and S2's rollout returned.
 ``warm=True`` (DMP-Warm) passes the rejected S1 states to S2 as ``warm_start``.
