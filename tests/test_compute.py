@@ -60,6 +60,9 @@ def test_stages_are_summed_and_stale_files_ignored(run, tmp_path):
     assert t.loc["evaluation: MPC", "jobs"] == 2 and t.loc["evaluation: MPC", "wall_s"] == pytest.approx(42.0)
     assert t.loc["S1 base training", "cpu_s"] == pytest.approx(77.0)
     assert t.loc["S1 base training", "peak_rss_mb"] == 900  # the largest job, not a sum
+    # models/LS/cbf/base 30 s wall, 29 s CPU; models/BT/mpc/base 50 s, 48 s
+    assert t.loc["S1 base training", "cpu_share"] == pytest.approx(77.0 / 80.0)
+    assert t.loc["total", "cpu_share"] == pytest.approx(t.loc["total", "cpu_s"] / t.loc["total", "wall_s"])
     assert t.loc["total", "jobs"] == 15 and t.loc["total", "wall_s"] == pytest.approx(jobs["wall_s"].sum())
     f = pd.read_csv(tmp_path / "t/compute_families.csv").set_index("family")
     assert f.loc["LS", "DAgger collection jobs"] == 2  # the train-split round and the continual block

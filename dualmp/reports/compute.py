@@ -123,7 +123,12 @@ def stage_table(jobs: pd.DataFrame, planners: Sequence[str]) -> pd.DataFrame:
     g = g.iloc[sorted(range(len(g)), key=lambda i: _stage_key(g["stage"].iloc[i], planners))]
     total = pd.DataFrame([{"stage": "total", "jobs": int(g["jobs"].sum()), "wall_s": g["wall_s"].sum(),
                            "cpu_s": g["cpu_s"].sum(), "peak_rss_mb": g["peak_rss_mb"].max()}])
-    return pd.concat([g, total], ignore_index=True)
+    out = pd.concat([g, total], ignore_index=True)
+    # CPU time over wall time: about 1 for a one-thread job that had its core to itself; well
+    # below 1, the jobs waited for a CPU, and their wall-clock runtimes (the tables' RT) are
+    # inflated by however much other work shared the machine at that moment
+    out["cpu_share"] = out["cpu_s"] / out["wall_s"].where(out["wall_s"] > 0)
+    return out
 
 
 def family_table(jobs: pd.DataFrame, families: Sequence[str]) -> pd.DataFrame:
@@ -189,9 +194,9 @@ def _hms(s: float) -> str:
 
 
 def write_compute(stages: pd.DataFrame, fams: pd.DataFrame, mach: dict, libs: dict, out_dir: str | Path) -> list[Path]:
-    head = ["Stage", "Jobs", "Wall time", "CPU time", "Peak RSS (MB)"]
-    rows = [[str(r.stage), str(int(r.jobs)), _hms(r.wall_s), _hms(r.cpu_s), f"{r.peak_rss_mb:.0f}"]
-            for r in stages.itertuples(index=False)]
+    head = ["Stage", "Jobs", "Wall time", "CPU time", "CPU / wall", "Peak RSS (MB)"]
+    rows = [[str(r.stage), str(int(r.jobs)), _hms(r.wall_s), _hms(r.cpu_s), f"{r.cpu_share:.2f}",
+             f"{r.peak_rss_mb:.0f}"] for r in stages.itertuples(index=False)]
     fhead = ["Family", "Baseline S1 training", "DAgger collection", "CL S1 training"]
 
     def cell(r, name):
@@ -205,7 +210,8 @@ def write_compute(stages: pd.DataFrame, fams: pd.DataFrame, mach: dict, libs: di
     mline = "; ".join(f"{k}: {v}" for k, v in mach.items())
     lline = ", ".join(f"{k} {v}" for k, v in libs.items())
     note = ("Summed from the rules' Snakemake `benchmark:` files of this run (wall and CPU seconds of every job; "
-            "peak RSS: the largest of any single job, not a sum). Per family: wall time per job, mean (min–max); "
+            "peak RSS: the largest of any single job, not a sum). CPU / wall near 1: one-thread jobs that had a core "
+            "each; well below 1: the jobs waited for a CPU and their wall-clock runtimes are inflated. Per family: wall time per job, mean (min–max); "
             "DAgger collection counts the train-split relabel rounds and the continual-learning blocks.")
     md = ("# Compute: jobs, wall time, CPU time and peak memory per stage\n\n" + _md_table(head, rows)
           + "\n\n## Per family (the paper's breakdown)\n\n" + _md_table(fhead, frows)
