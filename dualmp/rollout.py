@@ -43,6 +43,10 @@ class Rollout:
     source: str = "S2"  # "S1" or "S2": which system produced the trajectory
     confidence: float = 1.0
     outcome: Any = None
+    # CPU seconds of this process while planning (solve_one): unlike the wall time it does
+    # not grow when other work shares the machine, so ratios between configurations stay
+    # comparable on a loaded machine (NaN where not measured)
+    cpu_time_s: float = math.nan
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -96,7 +100,16 @@ def failure_rollout(sc: Scenario, planner: str, status: str, error: str, wall: f
 
 def solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
     """Plan one instance; every failure becomes a Rollout with status and reason (one
-    without a collision-free path for the disc at once, `routing.path_problem`)."""
+    without a collision-free path for the disc at once, `routing.path_problem`).  The
+    rollout carries the process's CPU time of the call (``cpu_time_s``) beside its wall time."""
+    c0 = time.process_time()
+    ro = _solve_one(planner, sc, budget_s)
+    ro.cpu_time_s = time.process_time() - c0
+    return ro
+
+
+def _solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
+    """solve_one without the CPU clock."""
     t0 = time.perf_counter()
     name = getattr(planner, "name", type(planner).__name__)
     if not math.isfinite(sc.ref_length):  # no reference length recorded: is there a path at all?

@@ -20,7 +20,7 @@ from .scenario import Scenario
 
 RESULT_COLUMNS = (
     "instance_id", "family", "planner", "config_hash", "success", "reached_goal", "collision_free", "solved_by",
-    "escalated", "runtime_ms", "s1_ms", "s2_ms", "quality", "eta_path", "eta_smooth", "eta_clear",
+    "escalated", "runtime_ms", "cpu_ms", "s1_ms", "s2_ms", "quality", "eta_path", "eta_smooth", "eta_clear",
     "quality_authors", "eta_clear_authors", "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "confidence",
     "difficulty", "status", "error",
 )
@@ -93,6 +93,7 @@ def result_row(sc: Scenario, ro: Rollout, planner: str, config_hash: str = "", d
         "solved_by": (ro.source if ev["success"] else "none"),
         "escalated": False,
         "runtime_ms": 1e3 * ro.wall_time_s,
+        "cpu_ms": 1e3 * float(ro.cpu_time_s),
         "s1_ms": 1e3 * ro.wall_time_s if is_s1 else 0.0,
         "s2_ms": 0.0 if is_s1 else 1e3 * ro.wall_time_s,
         "confidence": float(ro.confidence),

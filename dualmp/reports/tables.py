@@ -384,10 +384,15 @@ def versus_s2(res: dict[str, dict[str, pd.DataFrame]], pairs: Sequence[tuple[str
     out = {}
     for dual, s2 in pairs:
         rt = {f: (res[f][dual]["runtime_ms"].to_numpy(float), res[f][s2]["runtime_ms"].to_numpy(float)) for f in fams}
+        # the same ratio of CPU times: robust to other work sharing the machine (results
+        # without the column, written before it existed, give NaN)
+        cpu = {f: tuple(res[f][p]["cpu_ms"].to_numpy(float) if "cpu_ms" in res[f][p] else
+                        np.full(len(res[f][p]), np.nan) for p in (dual, s2)) for f in fams}
         ok = {f: (100.0 * res[f][dual]["success"].to_numpy(float), 100.0 * res[f][s2]["success"].to_numpy(float))
               for f in fams}
-        cells = {"ratio": {}, "success_diff": {}}
-        for key, data, fn, dec in (("ratio", rt, _ratio_of_means, 3), ("success_diff", ok, _mean_difference, 1)):
+        cells = {"ratio": {}, "cpu_ratio": {}, "success_diff": {}}
+        for key, data, fn, dec in (("ratio", rt, _ratio_of_means, 3), ("cpu_ratio", cpu, _ratio_of_means, 3),
+                                   ("success_diff", ok, _mean_difference, 1)):
             for f in fams:
                 cells[key][f] = Cell(*paired_bootstrap([data[f]], fn), dec)
             cells[key]["macro"] = Cell(*paired_bootstrap([data[f] for f in fams], fn), dec)
@@ -479,11 +484,13 @@ def _versus_md(vs: dict, fams: list[str], labels: dict[str, str]) -> str:
     header = ["Configuration", "vs", "Statistic", "Macro"] + fams
     rows = []
     for (dual, s2), cells in vs.items():
-        for key, what in (("ratio", "mean RT ratio"), ("success_diff", "Δ success (pp)")):
+        for key, what in (("ratio", "mean RT ratio"), ("cpu_ratio", "mean CPU-time ratio"),
+                          ("success_diff", "Δ success (pp)")):
             rows.append([labels[dual], labels[s2], what, cells[key]["macro"].md()] + [cells[key][f].md() for f in fams])
     return ("\n\n## Against System-2 alone\n\n" + _md_table(header, rows)
             + "\n\nRatio = mean runtime of the configuration / mean runtime of its S2 alone on the same instances "
-            "(macro: the ratio of the family-averaged means); Δ success = its success − the S2's, in percentage "
+            "(macro: the ratio of the family-averaged means); the CPU-time ratio is the same for the process's CPU "
+            "time of each call (`cpu_ms`), which other work on the machine does not inflate; Δ success = its success − the S2's, in percentage "
             f"points. 95 % CIs by a paired, family-stratified bootstrap ({N_BOOT} resamples, seed {SEED}): each "
             "family's instances are resampled once for both planners.\n")
 
@@ -493,7 +500,7 @@ def _versus_csv(vs: dict, fams: list[str]) -> pd.DataFrame:
     for (dual, s2), cells in vs.items():
         for where in ["macro"] + fams:
             rows.append({"planner": dual, "versus": s2, "family": where,
-                         **_cells_csv({k: cells[k][where] for k in ("ratio", "success_diff")})})
+                         **_cells_csv({k: cells[k][where] for k in ("ratio", "cpu_ratio", "success_diff")})})
     return pd.DataFrame(rows)
 
 
