@@ -146,11 +146,12 @@ def _unknown(name: str, where: str, got: Mapping, known: set) -> None:
 
 
 def _dual_settings(name: str, values: Mapping) -> dict:
-    from .planners.dual import DualSettings
+    from .planners.dual import OFF_BY_DEFAULT, DualSettings
 
     known = {f.name for f in fields(DualSettings)}
     _unknown(name, "mc.", values, known | _MC_KEYS)
-    return asdict(DualSettings(**{k: v for k, v in values.items() if k in known}))
+    full = asdict(DualSettings(**{k: v for k, v in values.items() if k in known}))
+    return {k: v for k, v in full.items() if not (k in OFF_BY_DEFAULT and v == OFF_BY_DEFAULT[k])}
 
 
 def _s1_options(name: str, values: Mapping) -> dict:

@@ -42,6 +42,7 @@ from .features import CONTEXT_LEN, compute_features, history_windows, situation_
 from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, apply_policy, policy_rollout,
                      rollout_terms, supervised_terms, weighted_sum)
 from .model import ModelConfig, S1Policy
+from .ood import fit_profile
 from ..dynamics import step_torch
 from ..progress import Progress
 
@@ -409,8 +410,13 @@ def train_model(
         "val_instances": int(len(set(d.instance[va_rows].tolist()))),
         "train_seconds": float(seconds),
         "warm_start": init_ckpt is not None,
+        # training rows per family: a generalist pools several (tests/test_generalisation.py)
+        "train_rows_by_family": {str(k): int(v) for k, v in pd.Series(
+            [scenarios[i].family for i in d.instance[tr_rows].tolist()]).value_counts().sort_index().items()},
     }
-    return make_checkpoint(model, cfg, info)
+    # the instances S1 was trained on, summarised for the MC's out-of-distribution guard
+    trained_on = [scenarios[i] for i in sorted(set(demos_df["instance_id"].astype(str)))]
+    return make_checkpoint(model, cfg, info, ood=fit_profile(trained_on))
 
 
 def write_log(rows: list[dict], path: str | Path) -> None:
@@ -435,8 +441,9 @@ def _plain(obj):
     return obj
 
 
-def make_checkpoint(model: S1Policy, train_cfg: dict, info: dict) -> dict:
-    return {
+def make_checkpoint(model: S1Policy, train_cfg: dict, info: dict, ood: dict | None = None) -> dict:
+    """``ood``: the training instances' profile (``learning.ood``; absent in older checkpoints)."""
+    ckpt = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "model_config": model.cfg.to_dict(),
@@ -445,6 +452,9 @@ def make_checkpoint(model: S1Policy, train_cfg: dict, info: dict) -> dict:
         "train_config": _plain(train_cfg),
         "info": _plain(info),
     }
+    if ood is not None:
+        ckpt["ood"] = _plain(ood)
+    return ckpt
 
 
 def save_checkpoint(ckpt: dict, path: str | Path) -> None:

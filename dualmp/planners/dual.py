@@ -188,6 +188,15 @@ class DualSettings:
     polish_lead: int = 5  # S2 takes over this many steps before a stretch
     polish_extra: int = 30  # ... and must rejoin S1's trajectory within this many steps after it
     polish_steps: int = 200  # S2 steps a polish may take in all
+    # (ours) the out-of-distribution guard, docs/dual.md: skip S1 and have S2 solve from the start
+    # when the instance's OOD score against S1's training instances exceeds this (0: off)
+    ood_threshold: float = 0.0
+
+
+# DualSettings fields left out of a configuration's resolved settings while at their default
+# (added after the results they would otherwise re-hash: an unchanged configuration keeps its
+# settings_hash and its evaluation is not rerun)
+OFF_BY_DEFAULT = {"ood_threshold": 0.0}
 
 
 # ---------------------------------------------------------------- planner
@@ -229,7 +238,7 @@ class DualPlanner:
                  warm_confidence: float = 0.0, path_floor: float = 0.0, quality_threshold: float = 0.0,
                  family_thresholds: dict | None = None, clearance_floor: float = 0.0,
                  quality_action: str = "escalate", polish_gap: float = 0.2, polish_lead: int = 5,
-                 polish_extra: int = 30, polish_steps: int = 200) -> None:
+                 polish_extra: int = 30, polish_steps: int = 200, ood_threshold: float = 0.0) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if handover not in HANDOVERS:
@@ -278,6 +287,9 @@ class DualPlanner:
             raise ValueError("polish_gap must be > 0 m, polish_lead >= 0, polish_extra and polish_steps >= 1")
         self.polish_settings = PolishSettings(gap=max(float(polish_gap), self.clearance_floor), lead=int(polish_lead),
                                               extra=int(polish_extra), max_steps=int(polish_steps))
+        if not ood_threshold >= 0:
+            raise ValueError(f"ood_threshold must be >= 0 (0: off), got {ood_threshold}")
+        self.ood_threshold = float(ood_threshold)
         self.s1, self.s2 = s1, s2
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
         if not warm_confidence >= 0:
@@ -376,6 +388,10 @@ class DualPlanner:
         self._prepare_s2(sc)
         D = float(sc.difficulty)
         t0 = time.perf_counter()
+        if self.ood_threshold > 0 and self.mode == "mc":
+            ood = float(self.s1.ood_score(sc))
+            if ood > self.ood_threshold:
+                return self._s2_alone(sc, budget_s, t0, ood)
         route = monitor = None
         if self.handover == "interleave":
             route, key = self._route(sc)
@@ -495,6 +511,26 @@ class DualPlanner:
                     f"(correctness {best_c:.3g} >= S2 {c2:.3g})")
         out.s1_steps, out.s2_steps = (ro1.steps, 0) if best is ro1 else comp_steps
         return self._finish(best, ro2, best_sys, best_ok, best_c, out)
+
+    def _s2_alone(self, sc: Scenario, budget_s: float, t0: float, ood: float) -> tuple[Rollout, DualOutcome]:
+        """The OOD guard fired: S1 is not run (its rollout would cost time on an instance unlike
+        any it was trained on) and S2 solves from the start, as S2 alone would."""
+        reason = f"S1 skipped: OOD score {ood:.3g} > ood_threshold {self.ood_threshold:g}"
+        out = DualOutcome(planner=self.name, mode=self.mode, difficulty=float(sc.difficulty),
+                          threshold=self.threshold, s1_status="skipped", s1_correctness=math.nan,
+                          s1_confidence=math.nan, s1_accepted=False, s1_ms=0.0, note=reason)
+        t1 = time.perf_counter()
+        out.s1_ms = 1e3 * (t1 - t0)
+        out.escalated = True
+        ro2 = self._call(self.s2, sc, max(budget_s - (t1 - t0), 0.0), None)
+        ok2, c2 = _score(sc, ro2)
+        t2 = time.perf_counter()
+        out.s2_ms = 1e3 * (t2 - t1)
+        out.s2_status, out.s2_correctness, out.s2_steps = ro2.status, c2, ro2.steps
+        if ok2:
+            self.time_model(sc.family).observe(float(sc.difficulty), t2 - t1)
+            self.step_model(sc.family).observe(float(sc.difficulty), float(ro2.steps))
+        return self._finish(ro2, None, "S2", ok2, c2, out)
 
     # ------------------------------------------------------------ the quality bar (ours)
     def tau(self, family: str) -> float:

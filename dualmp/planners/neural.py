@@ -329,10 +329,13 @@ class NeuralPlanner:
                  settings: LoopSettings | None = None, progress_window: int | None = None,
                  progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0,
                  comfort_margin: float = 0.0, comfort_patience: int | None = None) -> None:
+        self.ood_profile: dict | None = None  # the training instances' profile (learning.ood), if stored
         if isinstance(model, S1Policy):
             self.model = model.eval()
         else:
-            self.model = model_from_checkpoint(load_checkpoint(model) if isinstance(model, (str, Path)) else model)
+            ckpt = load_checkpoint(model) if isinstance(model, (str, Path)) else model
+            self.model = model_from_checkpoint(ckpt)
+            self.ood_profile = ckpt.get("ood")
         self.hold = int(hold or self.model.cfg.hold)
         self.L = self.model.cfg.context_len
         self.settings = settings or LoopSettings()
@@ -355,6 +358,16 @@ class NeuralPlanner:
         self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
         self._np_goal = np.zeros((1, cfg.goal_dim), dtype=np.float32)
         self._t_ctx, self._t_dyn, self._t_goal = (torch.from_numpy(a) for a in (self._np_ctx, self._np_dyn, self._np_goal))
+
+    def ood_score(self, scenario: Scenario) -> float:
+        """How far the instance lies outside the training instances (``learning.ood.score``:
+        the largest |z| of its layout and drift features); ValueError without a stored profile."""
+        if self.ood_profile is None:
+            raise ValueError("this S1 checkpoint stores no OOD profile (trained before it was added): "
+                             "retrain it to use the MC's ood_threshold")
+        from ..learning.ood import score
+
+        return scenario.cached(f"s1_ood_{self._token}", lambda: score(self.ood_profile, scenario))
 
     # ------------------------------------------------------------ per scenario
     def _prepare(self, scenario: Scenario) -> dict:

@@ -372,6 +372,26 @@ properties:
     # each entry is checked by dualmp.configurations.registry at DAG build, strictly
     # (unknown fields rejected), with a message naming the configuration and the field
     additionalProperties: {type: [object, "null"]}
+  generalisation:
+    type: object
+    additionalProperties: false
+    description: "the generalisation matrix (dualmp.generalise, reports/tables/generalisation.*)"
+    properties:
+      eval_count: {type: integer, minimum: 1, description: "the first N eval instances of each family"}
+      families:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        description: "the matrix's families, a subset of the run's (default: the run's)"
+        items: {enum: [LS, DC, SW, MB, LSM, BT]}
+      nn: {type: string, description: "the S1-alone configuration of the NN arm"}
+      dual: {type: string, description: "the dual configuration of the DMP arms (its S2 alone is the reference)"}
+      guard:
+        type: object
+        additionalProperties: false
+        description: "MC overrides of the guarded DMP arm"
+        properties:
+          ood_threshold: {type: number, minimum: 0}
   ablation:
     type: array
     description: "configuration names, each adding one change to the one before (reports/tables/ablation.*)"
@@ -413,3 +433,4 @@ properties:
       polish_lead: {type: integer, minimum: 0}
       polish_extra: {type: integer, minimum: 1}
       polish_steps: {type: integer, minimum: 1}
+      ood_threshold: {type: number, minimum: 0}
