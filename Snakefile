@@ -21,6 +21,7 @@ include: "workflow/rules/models.smk"
 include: "workflow/rules/dagger.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/continual.smk"
+include: "workflow/rules/generalisation.smk"
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
 
@@ -40,4 +41,5 @@ rule all:
         rules.hyper_tables.output,
         rules.compute_table.output,
         rules.charts.output,
+        rules.generalisation.output,
     default_target: True

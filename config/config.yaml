@@ -323,3 +323,16 @@ dual:
 figures:
   quality_visuals: [[BT, 6]]
   family_instance: 0
+
+# The generalisation matrix (issue 13, reports/tables/generalisation.*): every
+# teacher's base S1 of each family (and the generalist, trained on the pooled
+# train splits of `families`) run on the first `eval_count` eval instances of
+# every family, as the NN arm (`nn`), the dual arm (`dual`, S2 unchanged) and the
+# dual arm with the MC overrides `guard` (the out-of-distribution guard,
+# threshold chosen on the probe split: docs/results.md).  The reference is
+# `dual`'s S2 alone from the main evaluation (the same instances).
+generalisation:
+  eval_count: 20
+  nn: NN
+  dual: DMP-MPC
+  guard: {ood_threshold: 6.0}

@@ -44,3 +44,7 @@ configurations:
     s2: {planner: cbf}
     mc: {mode: gate, warm: false, handover: restart}
 ablation: [DMP-MPC-paper, DMP-MPC]
+# the generalisation matrix on the two families the e2e test runs, two instances each
+generalisation:
+  eval_count: 2
+  families: [LS, BT]

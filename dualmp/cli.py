@@ -222,13 +222,14 @@ def cmd_train(a: argparse.Namespace) -> None:
     from .scenario import read_instances, read_table
 
     cfg = cfgmod.load(a.config)
-    demos = read_table(a.demos, DEMO_COLUMNS, "demonstration")
+    # several files: a generalist S1 on the pooled demonstrations of several families
+    demos = pd.concat([read_table(p, DEMO_COLUMNS, "demonstration") for p in a.demos], ignore_index=True)
     if demos.empty:
-        raise CLIError(f"demonstration file {a.demos} has no rows: the teacher solved no training instance")
+        raise CLIError(f"demonstration file(s) {' '.join(a.demos)} have no rows: the teacher solved no training instance")
     scenarios = {s.instance_id: s for path in a.instances for s in read_instances(path)}
     unknown = sorted(set(demos["instance_id"]) - set(scenarios))
     if unknown:
-        raise CLIError(f"{a.demos} refers to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")
+        raise CLIError(f"{' '.join(a.demos)} refer to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")
     train_cfg = dict(cfg["s1"]["train"])
     n_boot = len(demos)
     if a.init:
@@ -261,6 +262,48 @@ def cmd_train(a: argparse.Namespace) -> None:
     what = f"fine-tuned {a.init} on {n_boot} bootstrap + {len(demos) - n_boot} DAgger rows" if a.init else \
         f"trained S1 on {len(demos)} rows of {demos['instance_id'].nunique()} demonstrations"
     _log(f"{what} in {time.perf_counter() - t0:.1f} s -> {a.out}")
+
+
+# ---------------------------------------------------------------- generalisation (issue 13)
+def cmd_generalise(a: argparse.Namespace) -> None:
+    from .torch_setup import set_threads
+
+    set_threads(a.threads)
+    from .configurations import ConfigurationError
+    from .generalise import settings, solve_matrix_row
+    from .scenario import read_instances
+
+    cfg = cfgmod.load(a.config)
+    try:
+        n = int(settings(cfg)["eval_count"])
+    except ConfigurationError as exc:
+        raise CLIError(str(exc)) from None
+    scenarios = {}
+    for path in a.instances:
+        scs = read_instances(path)[:n]  # the first N of the eval split (instance streams depend only on the index)
+        if scs:
+            scenarios[scs[0].family] = scs
+    timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
+    try:
+        rows = solve_matrix_row(cfg, a.teacher, a.train_family, a.model, scenarios, timeout, log=_log)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(rows, a.out)
+    _log(f"generalise {a.teacher}/{a.train_family}: {len(rows)} rows over {', '.join(scenarios)} -> {a.out}")
+
+
+def cmd_generalisation(a: argparse.Namespace) -> None:
+    from .generalise import arms, settings
+    from .reports.generalisation import build, load_rows
+
+    cfg = cfgmod.load(a.config)
+    g, conf = settings(cfg), arms(cfg, "mpc")
+    labels = {"nn": conf["NN"].label, "dual": conf["DMP"].label, "dual_name": g["dual"], "ref": conf["S2"].label}
+    try:
+        paths = build(load_rows(a.results), labels, int(g["eval_count"]), a.out, a.figure)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(str(exc)) from None
+    _log("wrote " + " ".join(str(p) for p in paths))
 
 
 def _dagger_section(cfg: dict, name: str) -> dict:
@@ -493,6 +536,13 @@ def cmd_bench(a: argparse.Namespace) -> None:
         if a.variants == BENCH_S2_VARIANTS:
             a.variants = None  # the hand-over defaults, not the S2 solver list
         run_handover(a, cfg, log=_log)
+    elif a.what == "ood":
+        from .bench_ood import run_ood
+
+        try:
+            run_ood(a, cfg, log=_log)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(str(exc)) from None
     elif a.what == "quality":
         from .bench_quality import DEFAULT_VARIANTS, run_quality
 
@@ -585,7 +635,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_demos)
 
     s = sub.add_parser("train", help="train an S1 base model from bootstrap demonstrations (or fine-tune one: a DAgger round)")
-    s.add_argument("--demos", required=True, help="demonstrations Parquet (dualmp demos)")
+    s.add_argument("--demos", required=True, nargs="+",
+                   help="demonstrations Parquet (dualmp demos); several files are pooled (the generalist S1)")
     s.add_argument("--instances", required=True, nargs="+",
                    help="the instance file(s) the demonstrations and relabels were solved on")
     s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)
@@ -597,6 +648,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --init: the config section of the epochs, lr and replay share")
     s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("generalise", help="the generalisation matrix: one S1 on the first "
+                       "generalisation.eval_count eval instances of each family, arms NN, DMP, DMP-guard, S2")
+    s.add_argument("--model", required=True, help="the S1 checkpoint (a family's base model or the generalist)")
+    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"], help="the teacher that trained it")
+    s.add_argument("--train-family", required=True, help="what it was trained on: a family, or ALL (the generalist)")
+    s.add_argument("--instances", required=True, nargs="+", help="eval instance sets, one per family evaluated")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the registry and generalisation")
+    s.add_argument("--out", required=True, help="matrix rows Parquet (one row per arm and instance)")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
+    s.set_defaults(func=cmd_generalise)
+
+    s = sub.add_parser("generalisation", help="reports/tables/generalisation.{md,csv} and its heat map")
+    s.add_argument("--results", nargs="+", required=True, help="matrix rows (dualmp generalise), one file per S1")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the registry and generalisation")
+    s.add_argument("--out", default="reports/tables", help="directory of generalisation.{md,csv}")
+    s.add_argument("--figure", default="reports/figures/generalisation", help="path stem: writes .png and .pdf")
+    s.set_defaults(func=cmd_generalisation)
 
     s = sub.add_parser("dagger", help="roll S1 out and relabel its rejected rollouts with the S2 teacher")
     s.add_argument("--model", required=True, help="the S1 checkpoint to roll out")
@@ -627,7 +696,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_table4)
 
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover", "robust", "quality"], help="which benchmark")
+    s.add_argument("what", choices=["s2", "s1", "handover", "robust", "quality", "ood"], help="which benchmark")
     s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
@@ -637,14 +706,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
                         "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object")
-    s.add_argument("--split", help="s1: the split (default eval); handover, quality: the split to tune on (default probe)")
+    s.add_argument("--split", help="s1: the split (default eval); handover, quality, ood: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
-    s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1: the teachers' models to run (default both)")
+    s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1, ood: the teachers' models to run (default both)")
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
     s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
     s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
     s.add_argument("--timeout", type=float, default=60.0, help="wall-clock seconds per instance (default 60)")
-    s.add_argument("--models-dir", default="data/models", help="s1, quality: the S1 models")
+    s.add_argument("--models-dir", default="data/models", help="s1, quality, ood: the S1 models")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)

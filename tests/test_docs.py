@@ -93,6 +93,7 @@ def written_columns(tmp_path: Path) -> dict[str, tuple[str, ...]]:
     from dualmp.learning.dagger import DAGGER_COLUMNS, SUMMARY_COLUMNS
     from dualmp.learning.demos import DEMO_COLUMNS
     from dualmp.reports.continual import PROBE_COLUMNS
+    from dualmp.generalise import EXTRA_COLUMNS as GEN_COLUMNS
     from dualmp.reports.pareto import PARETO_COLUMNS
     from dualmp.scenario import EXTRA_COLUMNS, INSTANCE_COLUMNS
     from dualmp.solve import RESULT_COLUMNS, TRAJECTORY_COLUMNS
@@ -107,6 +108,7 @@ def written_columns(tmp_path: Path) -> dict[str, tuple[str, ...]]:
         "Probe columns": PROBE_COLUMNS,
         "Training log columns": training_log_columns(tmp_path),
         "Pareto columns": PARETO_COLUMNS,
+        "Generalisation columns": RESULT_COLUMNS + GEN_COLUMNS,
     }
 
 

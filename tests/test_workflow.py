@@ -166,19 +166,21 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     for what in ("success", "quality"):
         assert (tmp_path / f"reports/figures/continual_{what}.png").stat().st_size > 1000
     _check_report_artefacts(tmp_path, merged, planners, ("LS", "BT"))
+    _check_generalisation(tmp_path, merged, ("LS", "BT"))
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
     # a --config override reruns exactly the steps that read the value (and what follows
     # them): the metacognitive controller's threshold only the DMP evaluations ...
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "dual={threshold: 0.9}").stdout
-    assert _param_reruns(dry) == {"evaluate_shard"}, dry[-2000:]
+    # (and the generalisation matrix, whose dual arms are DMP-MPC with other S1s)
+    assert _param_reruns(dry) == {"evaluate_shard", "generalise"}, dry[-2000:]
     evals = _jobs(dry, "evaluate_shard")
     assert len(evals) == 2 * 3 * 2 and all("planner=DMP-" in w for w in evals), evals
     assert not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
     # ... the S2 timeout every solve from the bootstrap on, never the instance sets
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
-    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard"}, dry[-2000:]
+    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard", "generalise"}, dry[-2000:]
     assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == 2 * 6 * 2
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
@@ -201,11 +203,35 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
                  "comparison.html", "qcomponents.html",
                  "compute.html", "compute_families.html", "hyper_s1.html", "hyper_settings.html",
                  "success_runtime.png", "continual_success.png", "continual_quality.png", "families.png",
-                 "LS.png", "BT.png", "quality_visuals_BT_6.png"):
+                 "LS.png", "BT.png", "quality_visuals_BT_6.png", "generalisation.html", "generalisation.png"):
         assert name in page, name
     for caption in ("Visualising Trajectory Quality", "appendix_compute", "log axis", "Wilson 95 % intervals",
                     "dual-process motion planning, reproduced"):
         assert caption in page, caption
+
+
+def _check_generalisation(tmp_path, cfg, fams):
+    """The matrix: the generalist trained on every matrix family's rows, one row per (arm,
+    instance) of the first eval_count eval instances, a table row per (teacher, S1, family)."""
+    from dualmp.generalise import ARMS
+    from dualmp.learning.train import load_checkpoint
+
+    g, n = cfg["generalisation"], cfg["generalisation"]["eval_count"]
+    assert list(g["families"]) == list(fams)
+    for t in ("cbf", "mpc"):
+        ck = load_checkpoint(tmp_path / f"data/generalisation/models/{t}/base.pt")
+        assert set(ck["info"]["train_rows_by_family"]) == set(fams)
+        for src in (*fams, "ALL"):
+            rows = pd.read_parquet(tmp_path / f"data/generalisation/{t}/{src}.parquet")
+            assert len(rows) == len(ARMS) * len(fams) * n
+            for f in fams:
+                first = list(pd.read_parquet(tmp_path / f"data/instances/{f}/eval.parquet")["instance_id"][:n])
+                for arm in ARMS:
+                    assert list(rows[(rows["family"] == f) & (rows["arm"] == arm)]["instance_id"]) == first
+            assert (rows["train_family"] == src).all() and (rows["teacher"] == t).all()
+    m = pd.read_csv(tmp_path / "reports/tables/generalisation.csv")
+    assert len(m) == 2 * (len(fams) + 1) * len(fams) and (m["n"] == n).all()
+    assert _png_size(tmp_path / "reports/figures/generalisation.png")[0] > 500
 
 
 def _png_size(path):

@@ -73,3 +73,29 @@ def index_note(index):
     if index < n:
         return f"eval index {index}"
     return f"eval index {index} was configured, but this run has {n} eval instances: index {index} mod {n} = {index % n} is shown"
+
+
+# The generalisation matrix (issue 13, generalisation.smk): its families, its S1 sources
+# (each family's base model and the generalist) and its instance count.
+from dualmp.generalise import GENERALIST, arms as _gen_arms, settings as _gen_settings
+
+try:
+    GEN = _gen_settings(config)
+    _gen_arms(config, "mpc")  # the arms resolve (the named configurations exist, the dual one has an S2 partner)
+except ConfigurationError as exc:
+    raise ValueError(f"dualmp: {exc}") from None
+GEN_FAMILIES = GEN["families"]
+GEN_SOURCES = GEN_FAMILIES + [GENERALIST]
+
+
+def gen_model(w):
+    """The S1 of a matrix row: a family's base model, or the generalist."""
+    if w.source == GENERALIST:
+        return f"data/generalisation/models/{w.teacher}/base.pt"
+    return model_path(w.source, w.teacher, 0)
+
+
+def gen_settings(w):
+    """Rerun trigger of a matrix row: its instance count, families and every arm's resolved settings."""
+    return canon({"eval_count": GEN["eval_count"], "families": GEN_FAMILIES,
+                  "arms": {a: c.settings() for a, c in _gen_arms(config, w.teacher).items()}})

@@ -270,6 +270,7 @@ HTML_TABLES = {
     "qcomponents": ("1 Main results", "Q components (docs/results.md)"),
     "table5": ("1 Main results", "tab:warmstart"),
     "ablation": ("1 Main results", "ablation ladder (ours)"),
+    "generalisation": ("1 Main results", "(ours) generalisation matrix"),
     "table4": ("2 Continual learning", "tab:cl"),
     "compute": ("3 Appendix", "tab:appendix_compute"),
     "compute_families": ("3 Appendix", "tab:appendix_compute (per family)"),
@@ -309,3 +310,4 @@ rule report_files:
         expand("reports/figures/quality_visuals_{p[0]}_{p[1]}.png", p=QUALITY_PAIRS),
         "reports/figures/success_runtime.png",
         "reports/figures/pareto.png",
+        "reports/figures/generalisation.png",

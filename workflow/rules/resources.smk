@@ -120,6 +120,27 @@ def planner_kind(wildcards):
     return "NN" if c.kind == "S1" else c.s2.name
 
 
+def generalist_runtime(epochs, families):
+    """The generalist S1: epochs x the train instances of every family it pools."""
+
+    def runtime(wildcards, attempt):
+        n = sum(_count("train") * _factor(f) for f in families)
+        return runtime_min(STARTUP_S + int(epochs) * n * TRAIN_S, attempt)
+
+    return runtime
+
+
+def generalise_runtime(families, n):
+    """A matrix row: four arms (NN, DMP, DMP-guard, S2 alone) on n eval instances of every family."""
+
+    def runtime(wildcards, attempt):
+        per = sum((SOLVE_S["NN"] + 2 * SOLVE_S["DMP"] + SOLVE_S["MPC"]) * _factor(f) for f in families)
+        s = _startup(True) + n * per + timeouts_s(n * len(families))
+        return runtime_min(s, attempt)
+
+    return runtime
+
+
 # The small jobs (seconds each: joining shards, tables, pictures) run in the
 # main Snakemake process's machine; a cluster never queues them.
 localrules:
@@ -136,3 +157,4 @@ localrules:
     hyper_tables,
     compute_table,
     pareto,
+    generalisation,
