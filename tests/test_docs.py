@@ -94,6 +94,7 @@ def written_columns(tmp_path: Path) -> dict[str, tuple[str, ...]]:
     from dualmp.learning.demos import DEMO_COLUMNS
     from dualmp.reports.continual import PROBE_COLUMNS
     from dualmp.portfolio import PORTFOLIO_COLUMNS
+    from dualmp.generalise import EXTRA_COLUMNS as GEN_COLUMNS
     from dualmp.reports.pareto import PARETO_COLUMNS
     from dualmp.scenario import EXTRA_COLUMNS, INSTANCE_COLUMNS
     from dualmp.solve import RESULT_COLUMNS, TRAJECTORY_COLUMNS
@@ -109,6 +110,7 @@ def written_columns(tmp_path: Path) -> dict[str, tuple[str, ...]]:
         "Training log columns": training_log_columns(tmp_path),
         "Pareto columns": PARETO_COLUMNS,
         "Portfolio model columns": PORTFOLIO_COLUMNS,
+        "Generalisation columns": RESULT_COLUMNS + GEN_COLUMNS,
     }
 
 
