@@ -184,7 +184,8 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
     # ... the S2 timeout every solve from the bootstrap on, never the instance sets
     dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", "s2={timeout_s: 30}").stdout
-    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard", "hyper_tables", "generalise"}, dry[-2000:]
+    # (the tables and the matrix downstream of them rerun as "input files updated")
+    assert _param_reruns(dry) == {"bootstrap_shard", "evaluate_shard"}, dry[-2000:]
     assert not _jobs(dry, "instance_set") and len(_jobs(dry, "evaluate_shard")) == len(reg) * 2 * shards
     # a run killed mid-evaluation (one shard unwritten, nothing gathered yet) redoes only
     # that shard and what follows it, with the same non-timing results
