@@ -199,7 +199,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert "dagger_relabel" not in dry and "dagger_train" not in dry
     _snake(tmp_path, "-j2", "all", *cfgs)
     after = pd.read_parquet(tmp_path / "data/results/BT/DMP-MPC.parquet")
-    timing = ["runtime_ms", "s1_ms", "s2_ms"]
+    timing = ["runtime_ms", "cpu_ms", "s1_ms", "s2_ms"]
     pd.testing.assert_frame_equal(before.drop(columns=timing), after.drop(columns=timing))
     # the HTML report of the finished run holds every table and figure with its caption
     _snake(tmp_path, "--report", "report.html", *cfgs)
