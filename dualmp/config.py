@@ -40,7 +40,7 @@ def _allowed_keys(sub: dict, root: dict) -> list[str]:
 def problems(cfg: dict) -> list[str]:
     """One line per schema violation, naming the key (dotted path) and, for an
     unknown key, its closest valid spelling.  The workflow's DAG-build check
-    (workflow/rules/config.smk) words them the same way."""
+    (workflow/rules/config.smk) calls this too."""
     import difflib
 
     import jsonschema

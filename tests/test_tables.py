@@ -12,6 +12,7 @@ from dualmp.configurations import registry
 from dualmp.reports.tables import (N_BOOT, PAPER_TABLE2, PAPER_TABLE3, SEED, bootstrap_ci, build_tables,
                                    macro_bootstrap_ci, wilson_interval)
 from dualmp.solve import RESULT_COLUMNS
+from report_helpers import write_results
 
 PLANNERS = ["CBF", "MPC", "DMP-MPC", "DMP-Warm"]
 FAMILIES = ["A", "B"]
@@ -39,12 +40,6 @@ def frame(family: str, planner: str, success, runtime_ms, quality, solved_by, es
         "status": ["reached" if s else "collided" for s in success], "error": [""] * n,
     })
     return pd.DataFrame(d, columns=list(RESULT_COLUMNS))
-
-
-def write_results(root, frames: dict) -> None:
-    for (fam, pl), df in frames.items():
-        (root / fam).mkdir(parents=True, exist_ok=True)
-        df.to_parquet(root / fam / f"{pl}.parquet", index=False)
 
 
 def synthetic() -> dict:

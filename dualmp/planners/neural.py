@@ -541,19 +541,12 @@ class NeuralPlanner:
                 a0, a1 = float(comfort_moved[0]), float(comfort_moved[1])
                 n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
                 db, comfort_moved = None, None
-            elif comfort_on:
-                u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_ok=False,
-                                            dx=np.array([dx]) if has_rects else None)
-                interventions += 1
-                if u is None:
-                    status, err = "infeasible", f"no admissible control at step {t}"
-                    break
-                a0, a1 = float(u[0]), float(u[1])
-                n0, n1 = x0 + dt * (a0 + fx), x1 + dt * (a1 + fy)
-                db = None
-            else:
-                u = filt.choose(np.array([x0, x1]), np.array([ux, uy]), next_states, proposal_rejected=True,
-                                dx=np.array([dx]) if has_rects else None)
+            else:  # the proposal was rejected: the filter's tiers pick the control
+                x_now, u_prop, dx_now = np.array([x0, x1]), np.array([ux, uy]), np.array([dx]) if has_rects else None
+                if comfort_on:
+                    u = filt.choose_comfortable(x_now, u_prop, next_states, proposal_ok=False, dx=dx_now)
+                else:
+                    u = filt.choose(x_now, u_prop, next_states, proposal_rejected=True, dx=dx_now)
                 interventions += 1
                 if u is None:
                     status, err = "infeasible", f"no admissible control at step {t}"

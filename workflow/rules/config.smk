@@ -7,15 +7,15 @@
 #  3. it is written once as JSON under logs/config/, named by its content, and
 #     every step reads that file (RUN_CONFIG), so what a step sees is exactly
 #     what this run merged, overrides included.
-import difflib
 import hashlib
 import json
 import os
 import re
 from pathlib import Path
 
-import jsonschema
 import yaml
+
+from dualmp.config import merge, problems
 
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
@@ -45,39 +45,6 @@ def _apply_overrides(cfg, overrides):
             cfg[key] = _typed(value)
 
 
-def _allowed_keys(schema, root):
-    """The property names a (sub)schema allows, following $ref."""
-    while "$ref" in schema:
-        node = root
-        for part in schema["$ref"].lstrip("#/").split("/"):
-            node = node[part]
-        schema = node
-    return sorted(schema.get("properties", {}))
-
-
-def config_problems(cfg, schema):
-    """One line per problem, each naming the key (dotted path) and, for an unknown
-    key, the closest valid spelling."""
-    lines = []
-    validator = jsonschema.Draft202012Validator(schema)
-    for err in sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path]):
-        path = ".".join(str(p) for p in err.absolute_path)
-        if err.validator == "additionalProperties":
-            allowed = _allowed_keys(err.schema, schema)
-            for extra in sorted(set(err.instance) - set(allowed)):
-                key = f"{path}.{extra}" if path else extra
-                near = difflib.get_close_matches(extra, allowed, n=1, cutoff=0.5)
-                hint = f"; did you mean '{key[: len(key) - len(extra)]}{near[0]}'?" if near else ""
-                lines.append(f"key '{key}' is not a config key{hint} (allowed here: {', '.join(allowed)})")
-        elif err.validator == "required":
-            missing = err.message.split("'")[1] if "'" in err.message else err.message
-            key = f"{path}.{missing}" if path else missing
-            lines.append(f"key '{key}' is required")
-        else:
-            lines.append(f"key '{path or '<top level>'}': {err.message}")
-    return lines
-
-
 def _reorder(d, ref):
     """``d`` with its keys in ``ref``'s order, then its other keys in their own order."""
     if not isinstance(d, dict):
@@ -94,22 +61,15 @@ def _file_order():
     base = Path(workflow.basedir, "config/config.yaml").resolve()
     ref = {}
     for f in [base] + [Path(p) for p in workflow.configfiles if Path(p).resolve() != base]:
-        ref = _merge_keys(ref, yaml.safe_load(Path(f).read_text()) or {})
+        ref = merge(ref, yaml.safe_load(Path(f).read_text()) or {})
     return ref
-
-
-def _merge_keys(base, over):
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge_keys(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 _apply_overrides(config, workflow.config_settings.config or {})
 _ordered = _reorder(config, _file_order())
 config.clear()
 config.update(_ordered)
-_problems = config_problems(config, yaml.safe_load(Path(workflow.basedir, "workflow/schemas/config.schema.yaml").read_text()))
+_problems = problems(config)  # dualmp.config: the schema the package ships (workflow/schemas/, linked)
 if _problems:
     raise ValueError("dualmp: the config is invalid:\n  " + "\n  ".join(_problems))
 
