@@ -130,7 +130,10 @@ s1:
 
 # Evaluation of every configuration of the registry below on the eval split.
 evaluate:
-  shards: 4            # jobs per (family, configuration); a cluster can run them all at once
+  # jobs per (family, configuration). One on a 2-core machine: 138 jobs keep both cores
+  # busy, and every job more costs a process start (~3 s: Python, CasADi, torch, the
+  # model); the SLURM profile sets 8, so a cluster runs the shards at once
+  shards: 1
 
 # The configuration registry (dualmp/configurations.py, docs/configurations.md):
 # every planner the workflow evaluates and the tables show, declared once.
@@ -182,11 +185,13 @@ configurations:
   # (ours, beyond the paper) the cross-teacher arms: each S2 with the S1 the other S2 taught
   DMP-CBF-xt:
     label: DMP-CBF (MPC-taught S1)
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: cbf}
     mc: *mc_ours_cbf
   DMP-MPC-xt:
     label: DMP-MPC (CBF-taught S1)
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: mpc}
     mc: *mc_ours_mpc
@@ -203,17 +208,20 @@ configurations:
   # from the start every verified trajectory below tau (escalate), for three tau
   DMP-MPC-e60:
     label: DMP-MPC tau 0.6 (escalate)
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: &mc_escalate {mode: mc, warm: false, handover: interleave, path_floor: 0.4, quality_threshold: 0.6,
                       quality_action: escalate}
   DMP-MPC-e70:
     label: DMP-MPC tau 0.7 (escalate)
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_escalate, quality_threshold: 0.7}
   DMP-MPC-e80:
     label: DMP-MPC tau 0.8 (escalate)
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_escalate, quality_threshold: 0.8}
@@ -248,36 +256,43 @@ configurations:
   # the ablation ladder from DMP-MPC (paper) to DMP-MPC, one of our additions at a time
   DMP-MPC-abl1:
     label: DMP-MPC (paper) + escape
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl2:
     label: DMP-MPC (paper) + escape + capture
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: {teacher: mpc, stage: base, planner: &s1_abl {escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl3:
     label: DMP-MPC (paper) + escape + capture + DAgger
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: &s1_abl_dagger {teacher: mpc, stage: dagger1, planner: *s1_abl}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl4:
     label: DMP-MPC (paper) + escape + capture + DAgger + interleave
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_abl_dagger
     s2: {planner: mpc}
     mc: {<<: *mc_paper, handover: interleave}
   DMP-MPC-abl5:
     label: "... + interleave + deadline rules"
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_abl_dagger
     s2: {planner: mpc}
     mc: &mc_abl5 {mode: mc, warm: false, handover: interleave, path_floor: 0.0, quality_threshold: 0.0}
   DMP-MPC-abl6:
     label: "... + deadline rules + comfort"
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: *mc_abl5
   DMP-MPC-abl7:
     label: "... + comfort + path floor"
+    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_abl5, path_floor: 0.4}

@@ -73,11 +73,24 @@ def cmd_show(a: argparse.Namespace) -> None:
 
 
 # ---------------------------------------------------------------- solve
-def _load_scenarios(path: str, index: int | None, shard_spec: str | None, robot: dict | None = None):
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def _load_scenarios(path: str, index: int | None, shard_spec: str | None, robot: dict | None = None,
+                    first: int | None = None):
     from .solve import shard
     from .userscenario import load_instances
 
     scenarios = load_instances(path, robot)  # a Parquet instance set, or a YAML/JSON scenario file
+    if first is not None:  # a study on the leading instances (before sharding: shards split those)
+        scenarios = scenarios[:first]
     if index is not None:
         if not 0 <= index < len(scenarios):
             raise CLIError(f"index {index} out of range: {path} holds {len(scenarios)} instances")
@@ -124,7 +137,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
     planner, config_hash = _build_planner(a.planner, cfg, a.model, a.portfolio)
-    scenarios = _load_scenarios(a.instances, a.index, a.shard, cfg.get("robot"))
+    scenarios = _load_scenarios(a.instances, a.index, a.shard, cfg.get("robot"), a.first)
     if hasattr(planner, "prepare"):
         t = planner.prepare()
         _log(f"{a.planner}: one-off solver build {t:.2f} s (not charged to any instance)")
@@ -167,7 +180,7 @@ def cmd_gather(a: argparse.Namespace) -> None:
 
     from .scenario import read_instances, read_table
 
-    ids = [s.instance_id for s in read_instances(a.instances)]
+    ids = [s.instance_id for s in read_instances(a.instances)][:a.first]  # [:None] is all of them
     for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
         if not inputs:
             continue
@@ -464,8 +477,9 @@ def cmd_quality_figure(a: argparse.Namespace) -> None:
     _log(f"wrote {', '.join(str(p) for p in quality_figure(sc, runs, a.out, note))}")
 
 
-def _registry_planners(a: argparse.Namespace) -> list[str]:
-    """The registry's configurations in its order (the tables' row order), or the named subset."""
+def _registry_planners(a: argparse.Namespace, whole_split: bool = False) -> list[str]:
+    """The registry's configurations in its order (the tables' row order), or the named subset;
+    ``whole_split``: only those evaluated on the whole eval split (no study's ``eval_count``)."""
     from .configurations import registry
 
     try:
@@ -475,12 +489,14 @@ def _registry_planners(a: argparse.Namespace) -> list[str]:
     unknown = sorted(set(a.planners or ()) - set(reg))
     if unknown:
         raise CLIError(f"not in the configuration registry: {', '.join(unknown)}")
-    return [n for n in reg if not a.planners or n in set(a.planners)]
+    return [n for n in reg if (not a.planners or n in set(a.planners))
+            and not (whole_split and reg[n].eval_count is not None)]
 
 
 def _registry_report(build, a: argparse.Namespace) -> None:
-    """A report over the registry's result files (charts, Q components): one-line errors."""
-    planners = _registry_planners(a)
+    """A report over the registry's result files (charts, Q components) of the configurations
+    evaluated on the whole eval split: one-line errors."""
+    planners = _registry_planners(a, whole_split=True)
     try:
         paths = build(a.results_dir, a.out, a.families, planners)
     except (FileNotFoundError, ValueError) as exc:
@@ -621,6 +637,8 @@ def build_parser() -> argparse.ArgumentParser:
                                        "(dualmp portfolio; data/portfolio/FAMILY.parquet)")
     s.add_argument("--index", type=int, help="solve only this instance")
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
+    s.add_argument("--first", type=_positive_int, help="only the first N instances of the file (a study's "
+                   "eval_count; applied before --shard)")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
     s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
     s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
@@ -642,6 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="gathered results Parquet, in instance order")
     s.add_argument("--trajectories", nargs="+", help="trajectory shards (dualmp solve --trajectories)")
     s.add_argument("--trajectories-out", help="gathered trajectories Parquet")
+    s.add_argument("--first", type=_positive_int, help="the shards cover only the first N instances (dualmp solve --first)")
     s.set_defaults(func=cmd_gather)
 
     s = sub.add_parser("tables", help="Tables 1, 2, 3, 5, the ablation (Markdown, CSV, LaTeX) and the comparison "

@@ -24,7 +24,7 @@ import difflib
 import hashlib
 import json
 import re
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 NAME_RE = re.compile(r"^[A-Za-z0-9]+(-[A-Za-z0-9]+)*$")  # a file-name component and a wildcard value
 TEACHERS = ("cbf", "mpc")
@@ -32,7 +32,7 @@ S2_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}  # registry spelling -> planner name 
 MODES = ("mc", "gate")
 PAPER_ROWS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")  # the paper's Table 1
 STAGE_RE = re.compile(r"^(base|dagger([1-9][0-9]*))$")
-_TOP_KEYS = {"label", "compare", "s1", "s2", "mc"}
+_TOP_KEYS = {"label", "compare", "s1", "s2", "mc", "eval_count"}
 _S1_KEYS = {"teacher", "stage", "planner"}
 _S2_KEYS = {"planner", "settings"}
 PORTFOLIO = "portfolio"  # s2.planner of a portfolio of S2s (issue 13)
@@ -95,6 +95,9 @@ class Configuration:
     s2: S2Spec | PortfolioSpec | None = None
     mc: MCSpec | None = None
     compare: str | None = None  # the paper's Table-1 row our numbers are set beside
+    # a study evaluated on the first N eval instances of each family only (None: all of
+    # them); not part of settings(): it says which rows exist, not what produced a row
+    eval_count: int | None = None
 
     @property
     def kind(self) -> str:
@@ -327,7 +330,10 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
             raise _fail(name, "mc", str(exc)) from None
     elif mce is not None:
         raise _fail(name, "mc", "only a configuration with both s1 and s2 has a metacognitive controller")
-    return Configuration(name, label.strip(), s1, s2, mc, compare)
+    count = entry.get("eval_count")
+    if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+        raise _fail(name, "eval_count", f"must be a positive integer (the first N eval instances), got {count!r}")
+    return Configuration(name, label.strip(), s1, s2, mc, compare, count)
 
 
 def registry(cfg: Mapping) -> dict[str, Configuration]:
@@ -348,6 +354,13 @@ def registry(cfg: Mapping) -> dict[str, Configuration]:
                 raise ConfigurationError(f"config key '{key}': {n!r} is not a configuration "
                                          f"(known: {', '.join(reg)})")
     return reg
+
+
+def shared_count(reg: Mapping[str, Configuration], names: Iterable[str]) -> int | None:
+    """The number of leading eval instances every named configuration was evaluated on
+    (None: all of them): a table over several configurations compares like with like."""
+    counts = [reg[n].eval_count for n in names if reg[n].eval_count is not None]
+    return min(counts) if counts else None
 
 
 def s2_partner(conf: Configuration, reg: Mapping[str, Configuration]) -> Configuration | None:

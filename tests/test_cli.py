@@ -5,6 +5,8 @@ import subprocess
 import sys
 
 import pandas as pd
+from pandas.testing import assert_frame_equal
+import pytest
 import yaml
 
 from dualmp.cli import main
@@ -95,3 +97,33 @@ def test_an_s2_solve_does_not_import_torch(tmp_path, root):
             f"{cfgs[0]!r}, {cfgs[1]!r}, '--out', {str(tmp_path / 'r.parquet')!r}]); print(rc, 'torch' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.split() == ["0", "False"], proc.stderr[-2000:]
+
+
+def test_solve_and_gather_first_n(tmp_path, root, capsys):
+    """A study's `--first N`: the shards split the first N instances, and gather checks
+    exactly those (the others are not expected)."""
+    cfgs = [str(root / "config/config.yaml"), str(root / "config/test.yaml")]
+    inst = tmp_path / "eval.parquet"
+    assert main(["instances", "--family", "LS", "--split", "eval", "--config", *cfgs, "--out", str(inst)]) == 0
+    shards = []
+    for k in range(2):
+        out = tmp_path / f"r{k}.parquet"
+        assert main(["solve", "--instances", str(inst), "--planner", "CBF", "--first", "2", "--shard", f"{k}/2",
+                     "--config", *cfgs, "--out", str(out)]) == 0
+        shards.append(str(out))
+    assert [list(pd.read_parquet(s)["instance_id"]) for s in shards] == [["LS-eval-0000"], ["LS-eval-0001"]]
+    g = tmp_path / "g.parquet"
+    assert main(["gather", "--instances", str(inst), "--first", "2", "--results", *shards, "--out", str(g)]) == 0
+    assert list(pd.read_parquet(g)["instance_id"]) == ["LS-eval-0000", "LS-eval-0001"]
+    # a row does not depend on the shard it was solved in, nor on how many instances are kept
+    whole = tmp_path / "whole.parquet"
+    assert main(["solve", "--instances", str(inst), "--planner", "CBF", "--config", *cfgs, "--out", str(whole)]) == 0
+    timing = ["runtime_ms", "s1_ms", "s2_ms", "cpu_ms"]
+    assert_frame_equal(pd.read_parquet(g).drop(columns=timing),
+                       pd.read_parquet(whole).drop(columns=timing).head(2), check_dtype=False)
+    capsys.readouterr()
+    assert main(["gather", "--instances", str(inst), "--results", *shards, "--out", str(tmp_path / "x.parquet")]) == 2
+    assert "1 missing ['LS-eval-0002']" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # argparse's own usage error
+        main(["solve", "--instances", str(inst), "--planner", "CBF", "--first", "0", "--out", str(g)])
+    assert exc.value.code == 2 and "must be at least 1" in capsys.readouterr().err

@@ -138,3 +138,16 @@ def test_a_misspelt_field_gets_its_closest_spelling(paper_cfg):
              "mc": {"mode": "mc", "warm": False, "handover": "interleave", "repair_stepz": 3}}
     with pytest.raises(ConfigurationError, match="did you mean 'mc.repair_steps'"):
         registry(_with(paper_cfg, "MY-ARM", entry))
+
+
+def test_eval_count_marks_a_study_outside_the_settings():
+    from dualmp.configurations import shared_count
+
+    entry = {"label": "MPC", "s2": {"planner": "mpc"}}
+    reg = registry({"configurations": {"MPC": entry, "MPC-s": {**entry, "label": "MPC s", "eval_count": 50}}})
+    assert reg["MPC"].eval_count is None and reg["MPC-s"].eval_count == 50
+    assert reg["MPC-s"].settings_hash == reg["MPC"].settings_hash  # which rows exist, not what produced one
+    assert shared_count(reg, ["MPC"]) is None and shared_count(reg, ["MPC", "MPC-s"]) == 50
+    for bad in (0, -3, 2.5, "100", True):
+        with pytest.raises(ConfigurationError, match=r"MPC-s.*eval_count"):
+            registry({"configurations": {"MPC-s": {**entry, "eval_count": bad}}})

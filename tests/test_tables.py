@@ -282,3 +282,49 @@ def test_table1_and_ablation_from_the_registry(tmp_path):
     assert r["rt_ratio_lo"] <= r["rt_ratio"] <= r["rt_ratio_hi"]
     with pytest.raises(ValueError, match="NOPE"):
         write_ablation(tmp_path / "r", tmp_path / "o", FAMILIES, REG, ["DMP-MPC", "NOPE"])
+
+
+# ---------------------------------------------------------------- studies (eval_count)
+def _with_study(count: int) -> dict:
+    """REG plus DMP-MPC-s, a study evaluated on the first `count` instances of each family."""
+    return registry({"configurations": {
+        **{n: {"label": REG[n].label, "s2": {"planner": REG[n].s2.planner}} for n in ("CBF", "MPC")},
+        "DMP-MPC": {"label": "DMP-MPC", "s1": {"teacher": "mpc", "stage": "base"}, "s2": {"planner": "mpc"},
+                    "mc": {**_MC, "warm": False}},
+        "DMP-MPC-s": {"label": "DMP-MPC study", "eval_count": count, "s1": {"teacher": "mpc", "stage": "base"},
+                      "s2": {"planner": "mpc"}, "mc": {**_MC, "warm": False, "quality_threshold": 0.3}},
+    }})
+
+
+def test_a_study_is_compared_on_its_own_instances_and_left_out_of_tables_2_and_3(tmp_path):
+    f = {k: v for k, v in synthetic().items() if k[1] != "DMP-Warm"}
+    for fam in FAMILIES:  # the study: the first 4 instances only, 10 ms each, all successes
+        f[fam, "DMP-MPC-s"] = frame(fam, "DMP-MPC-s", [True] * 4, [10] * 4, [0.6] * 4, ["S1"] * 4)
+    write_results(tmp_path / "r", f)
+    reg = _with_study(4)
+    build_tables(tmp_path / "r", tmp_path / "o", FAMILIES, reg)
+    t2 = pd.read_csv(tmp_path / "o" / "table2.csv")
+    assert "DMP-MPC-s" not in set(t2["planner"]) and set(t2["n_instances"]) == {20}
+    v = pd.read_csv(tmp_path / "o" / "table2_versus_s2.csv").set_index(["planner", "versus", "family"])
+    s = v.loc[("DMP-MPC-s", "MPC", "A")]
+    assert s["n"] == 4 and s["ratio"] == pytest.approx(10.0 / 2000.0)  # MPC's first 4 in A: 2000 ms each
+    assert v.loc[("DMP-MPC-s", "MPC", "macro"), "n"] == 8 and v.loc[("DMP-MPC", "MPC", "macro"), "n"] == 20
+    assert v.loc[("DMP-MPC-s", "MPC", "B"), "success_diff"] == pytest.approx(0.0)  # MPC's first 4 in B succeed
+
+
+def test_an_ablation_with_a_study_uses_the_shared_instances(tmp_path):
+    from dualmp.reports.ablation import write_ablation
+
+    f = {k: v for k, v in synthetic().items() if k[1] != "DMP-Warm"}
+    for fam in FAMILIES:
+        f[fam, "DMP-MPC-s"] = frame(fam, "DMP-MPC-s", [True] * 4, [10] * 4, [0.6] * 4, ["S1"] * 4)
+    write_results(tmp_path / "r", f)
+    paths = write_ablation(tmp_path / "r", tmp_path / "o", FAMILIES, _with_study(4), ["DMP-MPC", "DMP-MPC-s"])
+    ab = pd.read_csv(paths[1]).set_index(["planner", "family"])
+    # DMP-MPC's first 4 instances of A: S1 solves at 5 ms each
+    assert ab.loc[("DMP-MPC", "A"), "rt_mean_ms"] == pytest.approx(5.0)
+    assert ab.loc[("DMP-MPC-s", "A"), "rt_ratio"] == pytest.approx(2.0)
+    assert "the first 4 eval instances" in paths[0].read_text()
+    with pytest.raises(ValueError, match="covers 4 instances"):  # without the shared count: unlike things
+        from dualmp.reports.tables import load_results
+        load_results(tmp_path / "r", FAMILIES, ["DMP-MPC", "DMP-MPC-s"])

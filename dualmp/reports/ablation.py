@@ -15,7 +15,7 @@ from typing import Any, Sequence
 
 import pandas as pd
 
-from ..configurations import Configuration
+from ..configurations import Configuration, shared_count
 from .tables import (CI_NOTE, Cell, N_BOOT, SEED, _boot_cell, _cells_csv, _macro_cell, _md_table, _mean_difference,
                      _q, _rate_cell, _ratio_of_means, _tex_escape, _tex_table, _write, load_results,
                      paired_bootstrap)
@@ -89,7 +89,8 @@ def write_ablation(results_dir: str | Path, out_dir: str | Path, families: Seque
     if unknown:
         raise ValueError(f"ablation: {', '.join(unknown)} not in the configuration registry")
     fams = list(families)
-    res = load_results(results_dir, fams, ladder)
+    first = shared_count(reg, ladder)  # a ladder with studies compares them on their instances
+    res = load_results(results_dir, fams, ladder, first=first)
     ab = ablation(res, ladder)
     steps = {n: (["the paper's configuration"] if i == 0 else changes(reg[ladder[i - 1]], reg[n]) or ["(none)"])
              for i, n in enumerate(ladder)}
@@ -109,7 +110,9 @@ def write_ablation(results_dir: str | Path, out_dir: str | Path, families: Seque
         blocks.append((f"{title} against the step before",
                        [[_tex_escape(reg[n].label)] + [ab[n]["step"][key][c].tex() for c in cols] for n in ladder[1:]]))
     n_inst = {f: len(res[f][ladder[0]]) for f in fams}
-    md.append(f"Instances per family: {', '.join(f'{f} {n_inst[f]}' for f in fams)}; macro = the mean over "
+    md.append(f"Instances per family: {', '.join(f'{f} {n_inst[f]}' for f in fams)}"
+              + (f" (the first {first} eval instances of each family: the ladder's studies are evaluated on those)"
+                 if first is not None else "") + "; macro = the mean over "
               "families. Q over successful rollouts only; S1 solves per family (macro: the mean count). "
               + CI_NOTE + f" Step effects: paired, family-stratified bootstrap ({N_BOOT} resamples, seed {SEED}); "
               "runtime ratio = this step's mean runtime / the step before's; Δ mean Q compares the means over "

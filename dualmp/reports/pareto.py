@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from ..configurations import Configuration  # noqa: E402
+from ..configurations import Configuration, shared_count  # noqa: E402
 from .tables import _q, load_results, macro_bootstrap_ci, macro_point, write_text  # noqa: E402
 
 PARETO_COLUMNS = ("planner", "label", "kind", "s2", "sweep", "tau", "success_pct", "rt_mean_ms", "rt_mean_ms_lo",
@@ -61,7 +61,8 @@ def pareto_table(results_dir: str | Path, families: Sequence[str], reg: Mapping[
                  planners: Sequence[str] | None = None) -> pd.DataFrame:
     """One row per configuration (PARETO_COLUMNS), in registry order."""
     names = [n for n in reg if planners is None or n in set(planners)]
-    res = load_results(results_dir, families, names)
+    # with studies (eval_count) among them, every configuration on the studies' instances
+    res = load_results(results_dir, families, names, first=shared_count(reg, names))
     keys = {n: sweep_key(reg[n]) for n in names}
     counts = {k: sum(1 for v in keys.values() if v == k) for k in set(keys.values())}
     sweeps: dict[str, str] = {}

@@ -42,7 +42,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from ..configurations import Configuration, cold_partner, s2_partner
+from ..configurations import Configuration, cold_partner, s2_partner, shared_count
 from ..io import write_csv, write_text
 
 N_BOOT = 2000
@@ -290,10 +290,13 @@ def _bool(s: pd.Series) -> np.ndarray:
     return s.fillna(False).astype(bool).to_numpy()
 
 
-def load_results(results_dir: str | Path, families: Iterable[str], planners: Iterable[str]) -> dict[str, dict[str, pd.DataFrame]]:
+def load_results(results_dir: str | Path, families: Iterable[str], planners: Iterable[str],
+                 first: int | None = None) -> dict[str, dict[str, pd.DataFrame]]:
     """family → planner → result frame, checked: every file exists, has the
     needed columns, one row per instance, the right planner, and all planners
-    of a family cover the same instances (a table must compare like with like)."""
+    of a family cover the same instances (a table must compare like with like).
+    ``first``: keep each file's first N instances (in instance order), for a table
+    with a study evaluated on the leading eval instances only (``eval_count``)."""
     out: dict[str, dict[str, pd.DataFrame]] = {}
     for fam in families:
         out[fam] = {}
@@ -315,6 +318,8 @@ def load_results(results_dir: str | Path, families: Iterable[str], planners: Ite
                 raise ValueError(f"{p}: rows of planner {sorted(bad)} in the file of planner {pl}")
             if len(df) == 0:
                 raise ValueError(f"{p}: no rows")
+            if first is not None:
+                df = df.sort_values("instance_id").head(first)
             df = df.copy()
             df["success"] = _bool(df["success"])
             df["escalated"] = _bool(df["escalated"])
@@ -390,7 +395,8 @@ def versus_s2(res: dict[str, dict[str, pd.DataFrame]], pairs: Sequence[tuple[str
                         np.full(len(res[f][p]), np.nan) for p in (dual, s2)) for f in fams}
         ok = {f: (100.0 * res[f][dual]["success"].to_numpy(float), 100.0 * res[f][s2]["success"].to_numpy(float))
               for f in fams}
-        cells = {"ratio": {}, "cpu_ratio": {}, "success_diff": {}}
+        cells = {"ratio": {}, "cpu_ratio": {}, "success_diff": {},
+                 "n": {f: len(res[f][dual]) for f in fams} | {"macro": sum(len(res[f][dual]) for f in fams)}}
         for key, data, fn, dec in (("ratio", rt, _ratio_of_means, 3), ("cpu_ratio", cpu, _ratio_of_means, 3),
                                    ("success_diff", ok, _mean_difference, 1)):
             for f in fams:
@@ -481,14 +487,17 @@ def _versus_md(vs: dict, fams: list[str], labels: dict[str, str]) -> str:
     """Each dual configuration against its S2 alone: runtime ratio and success difference."""
     if not vs:
         return ""
-    header = ["Configuration", "vs", "Statistic", "Macro"] + fams
+    header = ["Configuration", "vs", "n", "Statistic", "Macro"] + fams
     rows = []
     for (dual, s2), cells in vs.items():
         for key, what in (("ratio", "mean RT ratio"), ("cpu_ratio", "mean CPU-time ratio"),
                           ("success_diff", "Δ success (pp)")):
-            rows.append([labels[dual], labels[s2], what, cells[key]["macro"].md()] + [cells[key][f].md() for f in fams])
+            rows.append([labels[dual], labels[s2], str(cells["n"]["macro"]), what, cells[key]["macro"].md()]
+                        + [cells[key][f].md() for f in fams])
     return ("\n\n## Against System-2 alone\n\n" + _md_table(header, rows)
-            + "\n\nRatio = mean runtime of the configuration / mean runtime of its S2 alone on the same instances "
+            + "\n\nn = the instances compared, over all families (a study evaluated on the first N eval "
+            "instances of each family only, `eval_count`, is compared with its S2 on those). "
+            "Ratio = mean runtime of the configuration / mean runtime of its S2 alone on the same instances "
             "(macro: the ratio of the family-averaged means); the CPU-time ratio is the same for the process's CPU "
             "time of each call (`cpu_ms`), which other work on the machine does not inflate; Δ success = its success − the S2's, in percentage "
             f"points. 95 % CIs by a paired, family-stratified bootstrap ({N_BOOT} resamples, seed {SEED}): each "
@@ -499,7 +508,7 @@ def _versus_csv(vs: dict, fams: list[str]) -> pd.DataFrame:
     rows = []
     for (dual, s2), cells in vs.items():
         for where in ["macro"] + fams:
-            rows.append({"planner": dual, "versus": s2, "family": where,
+            rows.append({"planner": dual, "versus": s2, "family": where, "n": cells["n"][where],
                          **_cells_csv({k: cells[k][where] for k in ("ratio", "cpu_ratio", "success_diff")})})
     return pd.DataFrame(rows)
 
@@ -681,14 +690,24 @@ def build_tables(results_dir: str | Path, out_dir: str | Path, families: Sequenc
     planners = [n for n in reg if planners is None or n in set(planners)]
     if not families or not planners:
         raise ValueError("build_tables needs at least one family and one configuration")
+    # the studies (eval_count: the first N eval instances only) are left out of Tables 2, 3
+    # and 5; their comparison with their S2 alone is made on their own instances
+    studies = [n for n in planners if reg[n].eval_count is not None]
+    planners = [n for n in planners if n not in studies]
+    if not planners:
+        raise ValueError("build_tables needs at least one configuration evaluated on the whole eval split")
     res = load_results(results_dir, families, planners)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sub = {n: reg[n] for n in planners}
-    labels = {n: c.label for n, c in sub.items()}
+    labels = {n: c.label for n, c in reg.items()}
     vs_pairs = [(n, p.name) for n, c in sub.items() if (p := s2_partner(c, sub)) is not None]
     t5_pairs = [(p.name, n) for n, c in sub.items() if (p := cold_partner(c, sub)) is not None]
     t2, t3, vs = table2(res, planners), table3(res, planners), versus_s2(res, vs_pairs)
+    for n in studies:
+        if (p := s2_partner(reg[n], reg)) is not None:
+            pair = (n, p.name)
+            vs |= versus_s2(load_results(results_dir, families, pair, first=shared_count(reg, pair)), [pair])
     paths = write_table2(t2, res, out, labels, vs) + write_table3(t3, res, out, labels)
     t5s = {(c, w): table5(res, c, w) for c, w in t5_pairs}
     if t5s:

@@ -105,3 +105,9 @@ def gen_settings(w):
     """Rerun trigger of a matrix row: its instance count, families and every arm's resolved settings."""
     return canon({"eval_count": GEN["eval_count"], "families": GEN_FAMILIES,
                   "arms": {a: c.settings() for a, c in _gen_arms(config, w.teacher).items()}})
+
+
+def eval_first(wildcards) -> str:
+    """`--first N` for a configuration evaluated on the first N eval instances (a study)."""
+    n = REGISTRY[wildcards.planner].eval_count
+    return f"--first {n}" if n is not None else ""

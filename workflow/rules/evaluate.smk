@@ -44,6 +44,7 @@ rule evaluate_shard:
         model=lambda w, input: f"--model {input.model[0]}" if input.model else "",
         portfolio=lambda w, input: f"--portfolio {input.portfolio[0]}" if input.portfolio else "",
         nshards=EVAL_SHARDS,
+        first=eval_first,  # a study's eval_count: the first N eval instances only
         # rerun triggers: this configuration's resolved settings (its registry entry
         # over the config's defaults) and the timeout
         settings=lambda w: REGISTRY[w.planner].canonical(),
@@ -61,7 +62,7 @@ rule evaluate_shard:
         "benchmarks/eval/{family}/{planner}/shard_{shard}.tsv"
     shell:
         "dualmp solve --instances {input.instances} --planner {wildcards.planner} {params.model} {params.portfolio} "
-        "--shard {wildcards.shard}/{params.nshards} --config {params.config} --threads {threads} "
+        "--shard {wildcards.shard}/{params.nshards} {params.first} --config {params.config} --threads {threads} "
         "--out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
 
 
@@ -73,6 +74,8 @@ rule gather_eval:
     output:
         results="data/results/{family}/{planner}.parquet",
         trajectories="data/trajectories/{family}/{planner}.parquet",
+    params:
+        first=eval_first,
     threads: 1
     resources:
         mem_mb=MEM_SMALL,
@@ -82,7 +85,7 @@ rule gather_eval:
     log:
         "logs/gather/{family}/{planner}.log",
     shell:
-        "dualmp gather --instances {input.instances} --results {input.results} --out {output.results} "
+        "dualmp gather --instances {input.instances} {params.first} --results {input.results} --out {output.results} "
         "--trajectories {input.trajectories} --trajectories-out {output.trajectories} > {log} 2>&1"
 
 
