@@ -182,6 +182,15 @@ configurations:
     s2: {planner: mpc}
     mc: {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
          quality_action: polish}
+  # (ours, issue 13) DMP-Warm with the warm start gated on the rejected rollout's
+  # confidence: 0.75 was the best gating threshold on the probe split (docs/results.md;
+  # no threshold beat the cold DMP-MPC there): Table 5's third row beside cold and always-warm
+  DMP-Warm-gated:
+    label: DMP-Warm (gated 0.75)
+    s1: *s1_ours_mpc
+    s2: {planner: mpc}
+    mc: {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
+         quality_action: polish, warm_confidence: 0.75}
   # (ours, beyond the paper) the cross-teacher arms: each S2 with the S1 the other S2 taught
   DMP-CBF-xt:
     label: DMP-CBF (MPC-taught S1)

@@ -38,6 +38,7 @@ configurations:
   DMP-MPC-abl6: null
   DMP-MPC-abl7: null
   DMP-MPC-e80: null
+  DMP-Warm-gated: null
   DMP-CBF-Gate:
     label: DMP-CBF-Gate
     s1: {teacher: cbf, stage: dagger1}
