@@ -1,0 +1,61 @@
+"""The committed paper-scale tables are what the committed results give.
+
+`reports/results/paper/{family}/{configuration}.parquet` are the result rows of
+the paper-scale run (`config/config.yaml`; trajectories left out), `run.json`
+beside them says which families the run has covered so far and from which
+commit, and `tables/` holds the tables built from exactly those rows.
+Rebuilding the tables from the committed rows with today's code must give the
+committed files byte for byte: a table that no longer follows from its data,
+or code that changes a published number, fails here.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from dualmp import config as cfgmod
+from dualmp.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "reports" / "results" / "paper"
+CONFIG = ROOT / "config" / "config.yaml"
+
+
+@pytest.fixture(scope="module")
+def run() -> dict:
+    meta = json.loads((RUN / "run.json").read_text())
+    fams = meta["families"]
+    assert fams and set(fams) <= set(cfgmod.load([str(CONFIG)])["families"])
+    assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures")) == sorted(fams), \
+        f"{RUN} must hold one directory per family of run.json, and no other"
+    return meta
+
+
+def _same_files(built: Path, committed: Path) -> list[str]:
+    names = sorted(p.name for p in built.iterdir() if p.suffix in (".md", ".csv", ".tex", ".json"))
+    assert names, f"nothing was built in {built}"
+    differ = [n for n in names if (built / n).read_bytes() != (committed / n).read_bytes()]
+    assert not differ, f"rebuilt from {RUN.relative_to(ROOT)}, these differ from {committed.relative_to(ROOT)}: {differ}"
+    return names
+
+
+def _args(run: dict) -> list[str]:
+    return ["--results-dir", str(RUN), "--families", *run["families"], "--config", str(CONFIG)]
+
+
+def test_tables_rebuild_from_the_committed_results(tmp_path, run):
+    out = tmp_path / "tables"
+    assert main(["tables", *_args(run), "--out", str(out)]) == 0
+    names = _same_files(out, RUN / "tables")
+    assert {"table2.csv", "table3.csv", "table5.csv", "ablation.csv", "table2_versus_s2.csv"} <= set(names)
+
+
+def test_q_components_and_pareto_rebuild_from_the_committed_results(tmp_path, run):
+    out = tmp_path / "q"
+    assert main(["qcomponents", *_args(run), "--out", str(out)]) == 0
+    _same_files(out, RUN / "tables")
+    csv = tmp_path / "p" / "pareto.csv"
+    assert main(["pareto", *_args(run), "--csv", str(csv), "--figure", str(tmp_path / "p" / "pareto")]) == 0
+    assert csv.read_bytes() == (RUN / "tables" / "pareto.csv").read_bytes()
