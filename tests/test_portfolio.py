@@ -3,7 +3,6 @@ within the budget, the second try, and that with one S2 it is the single-S2 MC."
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -25,7 +24,6 @@ import quality_sample
 from s1_helpers import box_scenario
 from test_dual import AROUND, HALFWAY, Scripted, s1, scenario
 
-SAMPLE = Path(__file__).parent / "data" / "quality_sample.npz"
 
 
 def corridor(width: float = 2.0) -> Scenario:
@@ -162,28 +160,35 @@ def test_never_calls_an_s2_whose_predicted_time_exceeds_the_remaining_budget(t_c
 
 # ---------------------------------------------------------------- one S2: the single-S2 MC
 def test_with_one_s2_it_is_the_single_s2_mc_on_the_stored_sample():
-    """DMP-CBF (interleave) and DMP-CBF (restart) of tests/quality_sample.py, their S2 given as
-    a portfolio of CBF alone with a model fitted on other box scenarios: every non-timing
-    result and every state is as the single-S2 MC wrote them."""
+    """DMP-CBF (interleave) and DMP-CBF (restart) on the scenarios and S1 policy of
+    tests/quality_sample.py, their S2 given as a portfolio of CBF alone with a model fitted on
+    other box scenarios: every non-timing result and every state is the single-S2 MC's, run
+    beside it on this machine (the S1 network's float rounding depends on the CPU's kernels,
+    so a file written on another machine is not the reference for exact equality)."""
     train = [box_scenario(i) for i in range(20, 30)]
     for i, sc in enumerate(train):
         sc.instance_id, sc.difficulty = f"T-train-{i:04d}", difficulty(sc)
     res, _, _ = solve_batch(CBFPlanner(), train, 60.0, "CBF")
     fitted = PortfolioModel(fit_table(train, {"cbf": res}), neighbours=5)
     assert fitted.predict(quality_sample.scenarios()[0], "cbf").time_s is not None  # the model is used
-    stored = np.load(SAMPLE)
     m = quality_sample.policy()
     for name, handover, extra in (("DMP-CBF", "interleave", {"deadline_pace": 0.15, "deadline_share": 0.7}),
                                   ("DMP-CBF-restart", "restart", {})):
-        pf = Portfolio({"cbf": CBFPlanner()}, fitted)
-        p = DualPlanner(NeuralPlanner(m, capture_radius=2.0, comfort_margin=0.0), None, handover=handover,
-                        name=name, portfolio=pf, **extra)
-        now, _, ros = solve_batch(p, quality_sample.scenarios(), 60.0, name)
+        runs = {}
+        for kind in ("single", "portfolio"):
+            s1 = NeuralPlanner(m, capture_radius=2.0, comfort_margin=0.0)
+            if kind == "single":
+                p = DualPlanner(s1, CBFPlanner(), handover=handover, name=name, **extra)
+            else:
+                p = DualPlanner(s1, None, handover=handover, name=name,
+                                portfolio=Portfolio({"cbf": CBFPlanner()}, fitted), **extra)
+            runs[kind] = solve_batch(p, quality_sample.scenarios(), 60.0, name)
+        (single, _, ros1), (now, _, ros) = runs["single"], runs["portfolio"]
+        assert (single["solved_by"] == "S2").any() and (single["solved_by"] == "S1").any()  # both paths run
         for c in quality_sample.COLUMNS:
-            v = now[c].to_numpy()
-            np.testing.assert_array_equal(v.astype(str) if v.dtype == object else v, stored[f"{name}/{c}"],
-                                          err_msg=f"{name}/{c}")
-        np.testing.assert_array_equal(np.concatenate([r.states for r in ros]), stored[f"{name}/states"])
+            np.testing.assert_array_equal(now[c].to_numpy(), single[c].to_numpy(), err_msg=f"{name}/{c}")
+        np.testing.assert_array_equal(np.concatenate([r.states for r in ros]),
+                                      np.concatenate([r.states for r in ros1]))
 
 
 def test_a_portfolio_is_no_gate():

@@ -48,14 +48,19 @@ def test_skim_is_verified_but_poor():
 def test_defaults_reproduce_the_stored_sample():
     """tau = 0 (with the polish action chosen, so only the threshold keeps it off) and the
     comfort preference off: every non-timing result and every state is as the code before
-    issue 11 wrote them (tests/quality_sample.py)."""
+    issue 11 wrote them (tests/quality_sample.py).  Discrete results exactly; floats to 1e-3:
+    the S1 network's rounding depends on the CPU's kernels (the file was written on another
+    machine; on an AMD EPYC the largest difference is 1.4e-4 m of path length)."""
     stored = np.load(SAMPLE)
     now = quality_sample.sample({"comfort_margin": 0.0},
                                 {"quality_threshold": 0.0, "clearance_floor": 0.0, "quality_action": "polish"})
     assert sorted(now) == sorted(stored.files)
     for key, value in now.items():
-        v = value.astype(str) if value.dtype == object else value
-        np.testing.assert_array_equal(v, stored[key], err_msg=key)
+        if value.dtype == object or value.dtype.kind in "biu":
+            v = value.astype(str) if value.dtype == object else value
+            np.testing.assert_array_equal(v, stored[key], err_msg=key)
+        else:
+            np.testing.assert_allclose(value, stored[key], rtol=1e-3, atol=1e-3, err_msg=key)
 
 
 # ---------------------------------------------------------------- the comfort preference
