@@ -5,7 +5,7 @@ the paper-scale run (`config/config.yaml`; trajectories left out), `run.json`
 beside them says which families the run has covered so far and from which
 commit, and `tables/` holds the tables built from exactly those rows.
 Rebuilding the tables from the committed rows with today's code must give the
-committed files byte for byte: a table that no longer follows from its data,
+committed files (the printed tables exactly, the CSVs to 1e-9): a table that no longer follows from its data,
 or code that changes a published number, fails here.
 """
 from __future__ import annotations
@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pandas as pd
+from pandas.testing import assert_frame_equal
 import pytest
 
 from dualmp import config as cfgmod
@@ -33,10 +35,22 @@ def run() -> dict:
     return meta
 
 
+def _same_csv(a: Path, b: Path) -> bool:
+    """The same table: equal cells, numbers to 1e-9 relative (numpy's reductions may round
+    differently on another CPU in the last bits; the printed tables are compared exactly)."""
+    x, y = pd.read_csv(a), pd.read_csv(b)
+    try:
+        assert_frame_equal(x, y, check_exact=False, rtol=1e-9, atol=1e-12)
+    except AssertionError:
+        return False
+    return True
+
+
 def _same_files(built: Path, committed: Path) -> list[str]:
     names = sorted(p.name for p in built.iterdir() if p.suffix in (".md", ".csv", ".tex", ".json"))
     assert names, f"nothing was built in {built}"
-    differ = [n for n in names if (built / n).read_bytes() != (committed / n).read_bytes()]
+    differ = [n for n in names if not (_same_csv(built / n, committed / n) if n.endswith(".csv")
+                                       else (built / n).read_bytes() == (committed / n).read_bytes())]
     assert not differ, f"rebuilt from {RUN.relative_to(ROOT)}, these differ from {committed.relative_to(ROOT)}: {differ}"
     return names
 
@@ -58,4 +72,12 @@ def test_q_components_and_pareto_rebuild_from_the_committed_results(tmp_path, ru
     _same_files(out, RUN / "tables")
     csv = tmp_path / "p" / "pareto.csv"
     assert main(["pareto", *_args(run), "--csv", str(csv), "--figure", str(tmp_path / "p" / "pareto")]) == 0
-    assert csv.read_bytes() == (RUN / "tables" / "pareto.csv").read_bytes()
+    assert _same_csv(csv, RUN / "tables" / "pareto.csv")
+
+
+def test_the_comparison_sees_a_changed_number(tmp_path):
+    src = RUN / "tables" / "table2.csv"
+    df = pd.read_csv(src)
+    df.loc[0, "rt_mean_ms"] *= 1.0001
+    df.to_csv(tmp_path / "t.csv", index=False)
+    assert _same_csv(src, src) and not _same_csv(src, tmp_path / "t.csv")
