@@ -109,7 +109,14 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     planners = list(reg)
     assert {"NN-paper", "DMP-MPC-paper", "DMP-Warm-paper", "CI-ONLY", "DMP-CBF-Gate"} <= set(planners)
     t2 = pd.read_csv(tmp_path / "reports/tables/table2.csv")
-    assert list(t2["planner"]) == planners and list(t2["label"]) == [c.label for c in reg.values()]
+    # Tables 2 and 3: every configuration but the studies (eval_count, here the tau sweep),
+    # which are set against their S2 on their own instances in table2_versus_s2.csv
+    whole = [n for n, c in reg.items() if c.eval_count is None]
+    studies = [n for n in planners if n not in whole]
+    assert studies == ["DMP-MPC-e60", "DMP-MPC-e70"]
+    assert list(t2["planner"]) == whole and list(t2["label"]) == [reg[n].label for n in whole]
+    vs = pd.read_csv(tmp_path / "reports/tables/table2_versus_s2.csv")
+    assert set(studies) <= set(vs["planner"]) and set(vs.loc[vs["planner"].isin(studies), "versus"]) == {"MPC"}
     for name in ("table1", "table2", "table3", "table5", "ablation"):
         for ext in ("md", "csv", "tex"):
             assert (tmp_path / f"reports/tables/{name}.{ext}").stat().st_size > 0
