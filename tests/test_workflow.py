@@ -172,7 +172,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert sorted(zip(t4["family"], t4["teacher"])) == sorted((f, t) for f in ("LS", "BT") for t in ("cbf", "mpc"))
     for what in ("success", "quality"):
         assert (tmp_path / f"reports/figures/continual_{what}.png").stat().st_size > 1000
-    _check_report_artefacts(tmp_path, merged, planners, ("LS", "BT"))
+    _check_report_artefacts(tmp_path, merged, planners, ("LS", "BT"), whole)
     _check_generalisation(tmp_path, merged, ("LS", "BT"))
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
@@ -253,7 +253,9 @@ def _png_size(path):
         return im.size
 
 
-def _check_report_artefacts(tmp_path, cfg, planners, fams):
+def _check_report_artefacts(tmp_path, cfg, planners, fams, whole):
+    """`planners`: the registry; `whole`: those without eval_count (the charts and the Q
+    components hold these, as Tables 2 and 3 do)."""
     """The issue-12 artefacts of `all`: present, well-formed, and equal to a recomputation."""
     r = tmp_path / "reports"
     n_eval = cfg["splits"]["eval"]["count"]
@@ -271,16 +273,16 @@ def _check_report_artefacts(tmp_path, cfg, planners, fams):
     # charts: the plotted numbers are Table 3's
     ch = pd.read_csv(r / "figures/success_runtime.csv").set_index(["planner", "family"])
     t3 = pd.read_csv(r / "tables/table3.csv").set_index(["planner", "family"])
-    assert len(ch) == len(planners) * (len(fams) + 1)
-    assert list(dict.fromkeys(ch.index.get_level_values("planner"))) == planners  # Table 2's row order
+    assert len(ch) == len(whole) * (len(fams) + 1)
+    assert list(dict.fromkeys(ch.index.get_level_values("planner"))) == whole  # Table 2's row order
     for key in ("success_pct", "success_pct_lo", "rt_mean_ms", "rt_mean_ms_hi"):
-        for pl in planners:
+        for pl in whole:
             for f in fams:
                 assert ch.loc[(pl, f), key] == pytest.approx(t3.loc[(pl, f), key], nan_ok=True), (pl, f, key)
     # Q components: one row per (planner, family) plus the macro rows; means recomputed from the results
     qc = pd.read_csv(r / "tables/qcomponents.csv").set_index(["planner", "family"])
-    assert len(qc) == len(planners) * (len(fams) + 1)
-    for pl in planners:
+    assert len(qc) == len(whole) * (len(fams) + 1)
+    for pl in whole:
         for f in fams:
             res = pd.read_parquet(tmp_path / f"data/results/{f}/{pl}.parquet")
             ok = res[res["success"].astype(bool)]
