@@ -180,8 +180,8 @@ configurations:
     compare: DMP-Warm
     s1: *s1_ours_mpc
     s2: {planner: mpc}
-    mc: {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
-         quality_action: polish}
+    mc: &mc_ours_warm {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
+                       quality_action: polish}
   # (ours, issue 13) DMP-Warm with the warm start gated on the rejected rollout's
   # confidence: 0.75 was the best gating threshold on the probe split (docs/results.md;
   # no threshold beat the cold DMP-MPC there): Table 5's third row beside cold and always-warm
@@ -189,8 +189,7 @@ configurations:
     label: DMP-Warm (gated 0.75)
     s1: *s1_ours_mpc
     s2: {planner: mpc}
-    mc: {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
-         quality_action: polish, warm_confidence: 0.75}
+    mc: {<<: *mc_ours_warm, warm_confidence: 0.75}
   # (ours, beyond the paper) the cross-teacher arms: each S2 with the S1 the other S2 taught
   DMP-CBF-xt:
     label: DMP-CBF (MPC-taught S1)
@@ -200,7 +199,7 @@ configurations:
     mc: *mc_ours_cbf
   DMP-MPC-xt:
     label: DMP-MPC (CBF-taught S1)
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: mpc}
     mc: *mc_ours_mpc
@@ -217,20 +216,20 @@ configurations:
   # from the start every verified trajectory below tau (escalate), for three tau
   DMP-MPC-e60:
     label: DMP-MPC tau 0.6 (escalate)
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: &mc_escalate {mode: mc, warm: false, handover: interleave, path_floor: 0.4, quality_threshold: 0.6,
                       quality_action: escalate}
   DMP-MPC-e70:
     label: DMP-MPC tau 0.7 (escalate)
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_escalate, quality_threshold: 0.7}
   DMP-MPC-e80:
     label: DMP-MPC tau 0.8 (escalate)
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_escalate, quality_threshold: 0.8}
@@ -265,43 +264,43 @@ configurations:
   # the ablation ladder from DMP-MPC (paper) to DMP-MPC, one of our additions at a time
   DMP-MPC-abl1:
     label: DMP-MPC (paper) + escape
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: {teacher: mpc, stage: base, planner: {capture_radius: 0.0, escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl2:
     label: DMP-MPC (paper) + escape + capture
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: {teacher: mpc, stage: base, planner: &s1_abl {escape: true, comfort_margin: 0.0}}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl3:
     label: DMP-MPC (paper) + escape + capture + DAgger
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: &s1_abl_dagger {teacher: mpc, stage: dagger1, planner: *s1_abl}
     s2: {planner: mpc}
     mc: *mc_paper
   DMP-MPC-abl4:
     label: DMP-MPC (paper) + escape + capture + DAgger + interleave
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_abl_dagger
     s2: {planner: mpc}
     mc: {<<: *mc_paper, handover: interleave}
   DMP-MPC-abl5:
     label: "... + interleave + deadline rules"
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_abl_dagger
     s2: {planner: mpc}
     mc: &mc_abl5 {mode: mc, warm: false, handover: interleave, path_floor: 0.0, quality_threshold: 0.0}
   DMP-MPC-abl6:
     label: "... + deadline rules + comfort"
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: *mc_abl5
   DMP-MPC-abl7:
     label: "... + comfort + path floor"
-    eval_count: 100  # a study: the first 100 eval instances per family (docs/configurations.md)
+    eval_count: 100
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_abl5, path_floor: 0.4}

@@ -704,10 +704,13 @@ def build_tables(results_dir: str | Path, out_dir: str | Path, families: Sequenc
     vs_pairs = [(n, p.name) for n, c in sub.items() if (p := s2_partner(c, sub)) is not None]
     t5_pairs = [(p.name, n) for n, c in sub.items() if (p := cold_partner(c, sub)) is not None]
     t2, t3, vs = table2(res, planners), table3(res, planners), versus_s2(res, vs_pairs)
+    by_count: dict[int | None, list[tuple[str, str]]] = {}  # each S2 file read once per study count
     for n in studies:
         if (p := s2_partner(reg[n], reg)) is not None:
-            pair = (n, p.name)
-            vs |= versus_s2(load_results(results_dir, families, pair, first=shared_count(reg, pair)), [pair])
+            by_count.setdefault(shared_count(reg, (n, p.name)), []).append((n, p.name))
+    for count, pairs in by_count.items():
+        names = list(dict.fromkeys(x for pair in pairs for x in pair))
+        vs |= versus_s2(load_results(results_dir, families, names, first=count), pairs)
     paths = write_table2(t2, res, out, labels, vs) + write_table3(t3, res, out, labels)
     t5s = {(c, w): table5(res, c, w) for c, w in t5_pairs}
     if t5s:
