@@ -24,6 +24,9 @@ continual:
   epochs: 1
 evaluate:
   shards: 1
+  # one evaluation job per family: 14 configurations x 3 instances are seconds of
+  # solving, and a job per configuration pays the process start 14 times
+  per_family: true
 # a shorter registry: the ablation's middle rungs dropped, and one configuration
 # that exists only in this overlay (the authors' gate), so the tests see that
 # an overlay's configuration is evaluated and tabled with no code change

@@ -85,11 +85,18 @@ def _positive_int(text: str) -> int:
 
 def _load_scenarios(path: str, index: int | None, shard_spec: str | None, robot: dict | None = None,
                     first: int | None = None):
-    from .solve import shard
     from .userscenario import load_instances
 
-    scenarios = load_instances(path, robot)  # a Parquet instance set, or a YAML/JSON scenario file
-    if first is not None:  # a study on the leading instances (before sharding: shards split those)
+    # a Parquet instance set, or a YAML/JSON scenario file
+    return _select(load_instances(path, robot), path, index, shard_spec, first)
+
+
+def _select(scenarios: list, path: str, index: int | None, shard_spec: str | None, first: int | None = None):
+    """The instances one solve covers: the first N (a study, before sharding: shards split
+    those), then one index or every n-th from k."""
+    from .solve import shard
+
+    if first is not None:
         scenarios = scenarios[:first]
     if index is not None:
         if not 0 <= index < len(scenarios):
@@ -108,44 +115,91 @@ def _write_parquet(df, path: str) -> None:
     write_parquet(df, path)
 
 
-def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None = None):
-    """The planner named ``name``: a configuration of the config's registry, else one of the
-    single systems (NN, CBF, MPC) with the config's default settings (the bootstrap
-    teachers and the continual-learning probes).  Returns (planner, settings hash)."""
-    from .configurations import ConfigurationError, registry
+def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None = None,
+                   reg: dict | None = None):
+    """The planner named ``name``: a configuration of the config's registry (``reg``, else
+    resolved from ``cfg``), else one of the single systems (NN, CBF, MPC) with the config's
+    default settings (the bootstrap teachers and the continual-learning probes).
+    Returns (planner, settings hash)."""
+    from .configurations import registry
     from .solve import make_planner
 
     try:
-        reg = registry(cfg) if cfg.get("configurations") else {}
+        if reg is None:
+            reg = registry(cfg) if cfg.get("configurations") else {}
+        _check_planner(name, reg)
         if name in reg:
             return reg[name].build(model, portfolio), reg[name].settings_hash
-        if name in SINGLE_SYSTEMS:
-            return make_planner(name, cfg, model), ""
+        return make_planner(name, cfg, model), ""
     except (ValueError, FileNotFoundError) as exc:  # ConfigurationError is a ValueError
         raise CLIError(str(exc)) from None
-    known = ", ".join(list(reg) or SINGLE_SYSTEMS)
-    raise CLIError(f"unknown planner {name!r}: not a configuration of the registry ({known}) "
-                   f"nor one of {', '.join(SINGLE_SYSTEMS)}")
+
+
+def _check_planner(name: str, reg: dict) -> None:
+    """A name `solve` can build: a configuration of the registry or a single system."""
+    if name not in reg and name not in SINGLE_SYSTEMS:
+        known = ", ".join(list(reg) or SINGLE_SYSTEMS)
+        raise CLIError(f"unknown planner {name!r}: not a configuration of the registry ({known}) "
+                       f"nor one of {', '.join(SINGLE_SYSTEMS)}")
+
+
+def _fill(template: str | None, **fields: str) -> str | None:
+    """A path template with {planner}, {teacher} or {stage} filled in (other braces kept)."""
+    if template is None:
+        return None
+    for k, v in fields.items():
+        template = template.replace("{" + k + "}", v)
+    return template
 
 
 def cmd_solve(a: argparse.Namespace) -> None:
+    """Every instance with one planner, or with several in turn (one process: the imports,
+    the config and the instances are loaded once; each planner's rows are what a call of
+    its own gives)."""
     from .torch_setup import set_threads
 
     set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
+    from .configurations import registry
     from .solve import solve_batch
+    from .userscenario import load_instances
 
+    many = len(a.planner) > 1
+    if len(set(a.planner)) < len(a.planner):
+        raise CLIError(f"--planner names a planner twice: {' '.join(a.planner)}")
+    if many:
+        bad = [f"--{k}" for k, v in (("out", a.out), ("trajectories", a.trajectories))
+               if v is not None and "{planner}" not in v]
+        if bad:
+            raise CLIError(f"with several planners, {' and '.join(bad)} must hold {{planner}} "
+                           f"(e.g. --out data/results/LS/{{planner}}.parquet)")
     cfg = cfgmod.load(a.config) if a.config else {}
     timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
-    planner, config_hash = _build_planner(a.planner, cfg, a.model, a.portfolio)
-    scenarios = _load_scenarios(a.instances, a.index, a.shard, cfg.get("robot"), a.first)
-    if hasattr(planner, "prepare"):
-        t = planner.prepare()
-        _log(f"{a.planner}: one-off solver build {t:.2f} s (not charged to any instance)")
-    results, trajs, _ = solve_batch(planner, scenarios, float(timeout), a.planner, log=_log, config_hash=config_hash)
-    _write_parquet(results, a.out)
-    if a.trajectories:
-        _write_parquet(trajs, a.trajectories)
-    _log(f"{a.planner}: {int(results['success'].sum())}/{len(results)} strict successes -> {a.out}")
+    try:
+        reg = registry(cfg) if cfg.get("configurations") else {}
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    for name in a.planner:  # every name is known before any work
+        _check_planner(name, reg)
+    every = load_instances(a.instances, cfg.get("robot"))
+    for name in a.planner:
+        conf = reg.get(name)
+        model = a.model
+        if conf is not None and conf.s1 is not None:
+            model = _fill(a.model, teacher=conf.s1.teacher, stage=conf.s1.stage)
+        planner, config_hash = _build_planner(name, cfg, model, a.portfolio, reg)
+        first = a.first
+        if a.eval_counts and conf is not None and conf.eval_count is not None:
+            first = conf.eval_count if first is None else min(first, conf.eval_count)
+        scenarios = _select(every, a.instances, a.index, a.shard, first)
+        if hasattr(planner, "prepare"):
+            t = planner.prepare()
+            _log(f"{name}: one-off solver build {t:.2f} s (not charged to any instance)")
+        results, trajs, _ = solve_batch(planner, scenarios, float(timeout), name, log=_log, config_hash=config_hash)
+        out = _fill(a.out, planner=name)
+        _write_parquet(results, out)
+        if a.trajectories:
+            _write_parquet(trajs, _fill(a.trajectories, planner=name))
+        _log(f"{name}: {int(results['success'].sum())}/{len(results)} strict successes -> {out}")
 
 
 def cmd_portfolio(a: argparse.Namespace) -> None:
@@ -627,23 +681,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planners", nargs="+", help="overlay these planners' trajectories, e.g. MPC DMP-MPC")
     s.set_defaults(func=cmd_show)
 
-    s = sub.add_parser("solve", help="plan every instance of a file with one planner (one result row each)")
+    s = sub.add_parser("solve", help="plan every instance of a file with one planner, or with several in turn "
+                                     "(one result row per instance and planner)")
     s.add_argument("--instances", required=True, help="a Parquet instance set or a YAML/JSON scenario file")
-    s.add_argument("--planner", required=True,
+    s.add_argument("--planner", required=True, nargs="+",
                    help="a configuration of the config's registry (NN, DMP-MPC, DMP-MPC-paper, ...), or one of "
-                        "NN / CBF / MPC alone with the config's default settings")
-    s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*)")
+                        "NN / CBF / MPC alone with the config's default settings; several: each in turn, in "
+                        "one process (then --out and --trajectories hold {planner})")
+    s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*); may hold {teacher} and "
+                                   "{stage}, filled from each configuration (data/models/LS/{teacher}/{stage}.pt)")
     s.add_argument("--portfolio", help="the portfolio model table of a configuration with a portfolio of S2s "
                                        "(dualmp portfolio; data/portfolio/FAMILY.parquet)")
     s.add_argument("--index", type=int, help="solve only this instance")
     s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
     s.add_argument("--first", type=_positive_int, help="only the first N instances of the file (a study's "
                    "eval_count; applied before --shard)")
+    s.add_argument("--eval-counts", action="store_true",
+                   help="each configuration with an eval_count N in the registry (a study) solves only the "
+                        "first N instances, as the workflow evaluates it")
     s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
     s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
     s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
-    s.add_argument("--out", required=True, help="results Parquet")
-    s.add_argument("--trajectories", help="trajectories Parquet")
+    s.add_argument("--out", required=True, help="results Parquet (with several planners: a path holding {planner})")
+    s.add_argument("--trajectories", help="trajectories Parquet (with several planners: a path holding {planner})")
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("portfolio", help="the portfolio MC's model table: each S2's train-split outcomes by difficulty")

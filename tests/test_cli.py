@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 import sys
 
 import pandas as pd
@@ -97,6 +98,53 @@ def test_an_s2_solve_does_not_import_torch(tmp_path, root):
             f"{cfgs[0]!r}, {cfgs[1]!r}, '--out', {str(tmp_path / 'r.parquet')!r}]); print(rc, 'torch' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.split() == ["0", "False"], proc.stderr[-2000:]
+
+
+def test_solve_several_planners_in_one_call(tmp_path, root, checkpoint, capsys):
+    """`solve --planner A B ...` (evaluate.per_family): each configuration's rows are the ones
+    a call of its own gives (non-timing columns), its S1 checkpoint is filled into the
+    --model template from its registry entry, and --eval-counts gives a study its first N."""
+    import shutil
+
+    from dualmp import config as cfgmod
+    from dualmp.configurations import registry
+
+    over = tmp_path / "study.yaml"
+    over.write_text("configurations:\n  DMP-MPC-e60: {eval_count: 2}\n")
+    cfgs = [str(root / "config/config.yaml"), str(root / "config/test.yaml"), str(over)]
+    inst = tmp_path / "eval.parquet"
+    assert main(["instances", "--family", "LS", "--split", "eval", "--config", *cfgs, "--out", str(inst)]) == 0
+    names = ["NN", "CBF", "DMP-CBF", "DMP-MPC-e60"]
+    reg = registry(cfgmod.load(cfgs))
+    models = tmp_path / "models"
+    for n in names:
+        if reg[n].s1 is not None:
+            path = Path(reg[n].model_path("LS", str(models)))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(checkpoint, path)
+    template = str(models / "LS" / "{teacher}" / "{stage}.pt")
+    assert main(["solve", "--instances", str(inst), "--planner", *names, "--model", template, "--eval-counts",
+                 "--config", *cfgs, "--out", str(tmp_path / "all_{planner}.parquet"),
+                 "--trajectories", str(tmp_path / "traj_{planner}.parquet")]) == 0
+    timing = ["runtime_ms", "s1_ms", "s2_ms", "cpu_ms"]
+    for n in names:
+        alone = tmp_path / f"alone_{n}.parquet"
+        model = ["--model", reg[n].model_path("LS", str(models))] if reg[n].s1 is not None else []
+        first = ["--first", "2"] if n == "DMP-MPC-e60" else []
+        assert main(["solve", "--instances", str(inst), "--planner", n, *model, *first, "--config", *cfgs,
+                     "--out", str(alone)]) == 0
+        together = pd.read_parquet(tmp_path / f"all_{n}.parquet")
+        assert len(together) == (2 if n == "DMP-MPC-e60" else 3)
+        assert_frame_equal(together.drop(columns=timing), pd.read_parquet(alone).drop(columns=timing))
+        assert list(pd.read_parquet(tmp_path / f"traj_{n}.parquet")["instance_id"]) == list(together["instance_id"])
+    assert (pd.read_parquet(tmp_path / "all_DMP-CBF.parquet")["escalated"]).any()  # both systems ran
+    capsys.readouterr()
+    assert main(["solve", "--instances", str(inst), "--planner", "CBF", "MPC", "--config", *cfgs,
+                 "--out", str(tmp_path / "one.parquet")]) == 2
+    assert "--out must hold {planner}" in capsys.readouterr().err
+    assert main(["solve", "--instances", str(inst), "--planner", "CBF", "CBF", "--config", *cfgs,
+                 "--out", str(tmp_path / "{planner}.parquet")]) == 2
+    assert "names a planner twice" in capsys.readouterr().err
 
 
 def test_solve_and_gather_first_n(tmp_path, root, capsys):

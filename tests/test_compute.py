@@ -4,7 +4,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from dualmp.reports.compute import build_compute, classify, collect, machine
+from dualmp.reports.compute import EVERY_CONFIGURATION, build_compute, classify, collect, machine
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 
@@ -18,7 +18,7 @@ def bench(root, rel, s, cpu, rss):
 @pytest.fixture()
 def run(tmp_path, test_cfg):
     # eval shards 2, bootstrap shards 2, 1 DAgger round, 2 blocks
-    cfg = {**test_cfg, "families": ["LS", "BT"], "evaluate": {**test_cfg["evaluate"], "shards": 2},
+    cfg = {**test_cfg, "families": ["LS", "BT"], "evaluate": {"shards": 2, "per_family": False},
            "s2": {**test_cfg["s2"], "bootstrap_shards": 2}, "continual": {**test_cfg["continual"], "blocks": 2}}
     b = tmp_path / "benchmarks"
     bench(b, "instances/LS/train.tsv", 1.0, 0.5, 100)
@@ -73,9 +73,14 @@ def test_stages_are_summed_and_stale_files_ignored(run, tmp_path):
 
 
 def test_classify_and_machine(test_cfg):
-    cfg = {**test_cfg, "families": ["LS"], "evaluate": {**test_cfg["evaluate"], "shards": 2}}
+    cfg = {**test_cfg, "families": ["LS"], "evaluate": {"shards": 2, "per_family": False}}
     assert classify("eval/LS/DMP-MPC/shard_1.tsv", cfg, ["DMP-MPC"]).stage == "evaluation: DMP-MPC"
     assert classify("eval/LS/DMP-MPC/shard_2.tsv", cfg, ["DMP-MPC"]) is None
+    assert classify("eval/LS/all.tsv", cfg, ["DMP-MPC"]) is None  # a per-family job of another run
+    # evaluate.per_family: one job per family counts, the shards of another run do not
+    per = {**cfg, "evaluate": {"shards": 1, "per_family": True}}
+    assert classify("eval/LS/all.tsv", per, ["DMP-MPC"]).stage == f"evaluation: {EVERY_CONFIGURATION}"
+    assert classify("eval/LS/DMP-MPC/shard_0.tsv", per, ["DMP-MPC"]) is None
     assert classify("reports/whatever.tsv", cfg, []) is None
     m = machine()
     assert set(m) == {"CPU", "cores", "memory", "OS", "Python"} and "logical" in m["cores"]

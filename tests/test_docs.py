@@ -149,7 +149,8 @@ def rule_outputs(smk_text: str) -> list[str]:
         if indent is not None and line.strip() and depth <= indent:
             indent = None
         if indent is not None:
-            paths += re.findall(r'"(data/[^"]+)"', line)
+            # expand("data/x/{{family}}/{planner}..."): {{family}} is the wildcard, {planner} expanded
+            paths += [re.sub(r"\{\{(\w+)\}\}", r"{\1}", p) for p in re.findall(r'"(data/[^"]+)"', line)]
     return paths
 
 

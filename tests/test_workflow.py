@@ -97,10 +97,11 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
 
     _copy_workflow(root, tmp_path)
     over = tmp_path / "config/ci.yaml"
-    # two eval shards (the gather and the kill-one-shard restart below need them), two
+    # two eval shards, one job each per (family, configuration), not the tiny config's one
+    # job per family (the gather and the kill-one-shard restart below need them), two
     # continual-learning blocks (block 1 warm-starts from block 0), and a configuration
     # that exists only in this overlay
-    over.write_text("families: [LS, BT]\nevaluate: {shards: 2}\ncontinual: {blocks: 2}\n"
+    over.write_text("families: [LS, BT]\nevaluate: {shards: 2, per_family: false}\ncontinual: {blocks: 2}\n"
                     "configurations:\n  CI-ONLY:\n    label: CBF (overlay only)\n    s2: {planner: cbf, settings: "
                     "{margin: 0.15}}\n")
     _snake(tmp_path, "-j2", "all", "--configfile", "config/test.yaml", "config/ci.yaml")
@@ -220,6 +221,17 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     for caption in ("Visualising Trajectory Quality", "appendix_compute", "log axis", "Wilson 95 % intervals",
                     "dual-process motion planning, reproduced"):
         assert caption in page, caption
+    # the tiny config's one evaluation job per family (evaluate.per_family) gives every
+    # configuration the rows its shards gave, in one process per family
+    before = {(f, p): pd.read_parquet(tmp_path / f"data/results/{f}/{p}.parquet") for f in ("LS", "BT") for p in planners}
+    per_family = ("--config", "evaluate={shards: 1, per_family: true}")
+    dry = " ".join(_snake(tmp_path, "-n", "results", *cfgs, *per_family).stdout.split())
+    assert "evaluate_family 2" in dry and "evaluate_shard" not in dry and "train_base" not in dry, dry[-1500:]
+    _snake(tmp_path, "-j2", "results", *cfgs, *per_family)
+    for (f, p), rows in before.items():
+        again = pd.read_parquet(tmp_path / f"data/results/{f}/{p}.parquet")
+        pd.testing.assert_frame_equal(rows.drop(columns=timing), again.drop(columns=timing), obj=f"{f}/{p}")
+    assert "Nothing to be done" in _snake(tmp_path, "-n", "results", *cfgs, *per_family).stdout
 
 
 def _check_generalisation(tmp_path, cfg, fams):

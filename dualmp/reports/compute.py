@@ -32,6 +32,8 @@ LIBRARIES = ("dualmp", "numpy", "pandas", "pyarrow", "torch", "casadi", "qpsolve
 STAGE_ORDER = ("instances", "bootstrap", "S1 base training", "DAgger relabel", "DAgger fine-tuning",
                "evaluation", "continual relabel", "continual fine-tuning", "continual probes")
 
+EVERY_CONFIGURATION = "every configuration (one job per family)"  # evaluate.per_family
+
 
 @dataclass(frozen=True)
 class Job:
@@ -48,6 +50,7 @@ _PATTERNS = (  # benchmarks/<pattern> -> stage, with the groups family and detai
     (r"models/(?P<family>[^/]+)/(?P<detail>[^/]+)/dagger(?P<round>\d+)\.tsv", "DAgger fine-tuning"),
     (r"dagger/(?P<family>[^/]+)/(?P<detail>[^/]+)/round(?P<round>\d+)\.tsv", "DAgger relabel"),
     (r"eval/(?P<family>[^/]+)/(?P<detail>[^/]+)/shard_(?P<shard>\d+)\.tsv", "evaluation"),
+    (r"eval/(?P<family>[^/]+)/(?P<detail>all)\.tsv", "evaluation"),  # evaluate.per_family
     (r"continual/(?P<family>[^/]+)/(?P<detail>[^/]+)/relabel_block(?P<block>\d+)\.tsv", "continual relabel"),
     (r"continual/(?P<family>[^/]+)/(?P<detail>[^/]+)/train_block(?P<block>\d+)\.tsv", "continual fine-tuning"),
     (r"continual/(?P<family>[^/]+)/(?P<detail>[^/]+)/probe_(?P<stage>Base|B(?P<pblock>\d+))\.tsv",
@@ -70,8 +73,12 @@ def classify(rel: str, cfg: dict, planners: Sequence[str]) -> Job | None:
         g = m.groupdict()
         if g["family"] not in fams:
             return None
-        if stage == "evaluation":
-            if g["detail"] not in planners or int(g["shard"]) >= shards:
+        if stage == "evaluation" and g.get("shard") is None:  # one job per family, every configuration
+            if not (cfg["evaluate"].get("per_family") and shards == 1):
+                return None
+            stage = f"evaluation: {EVERY_CONFIGURATION}"
+        elif stage == "evaluation":
+            if cfg["evaluate"].get("per_family") or g["detail"] not in planners or int(g["shard"]) >= shards:
                 return None
             stage = f"evaluation: {g['detail']}"
         elif stage == "bootstrap" and int(g["shard"]) >= boot:

@@ -45,6 +45,16 @@ def portfolio_table(w):
     return [] if path is None else [path]
 
 
+def family_models(w):
+    """Every S1 checkpoint a family's configurations evaluate (evaluate.per_family)."""
+    return sorted({m for p in REGISTRY for m in [REGISTRY[p].model_path(w.family)] if m is not None})
+
+
+def family_portfolio(w):
+    """The family's portfolio model table, when a configuration has a portfolio (evaluate.per_family)."""
+    return sorted({m for p in REGISTRY for m in [REGISTRY[p].portfolio_path(w.family)] if m is not None})
+
+
 # Helpers of the stage files (kept here: `snakemake --lint` wants rules and
 # functions in separate files).
 def _dagger_cfg():

@@ -11,6 +11,7 @@
 # training bit-reproducible.  `--set-threads train_base=4` (or a profile's
 # set-threads) gives a rule more; the CLI follows {threads} (torch and BLAS).
 import math
+from types import SimpleNamespace
 
 # Measured seconds per instance of one step, one thread, timings from the
 # benchmark files (max over families except LSM, whose slalom runs are ~6x
@@ -78,6 +79,27 @@ def solve_runtime(kind, split, shards):
     return runtime
 
 
+def family_solve_runtime(split):
+    """One job solving every configuration of the registry on a family's split in turn
+    (evaluate.per_family): one start-up, then each configuration's solves."""
+
+    def runtime(wildcards, attempt):
+        kinds = [planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY]
+        n = _count(split)
+        s = _startup(any(k in ("MPC", "DMP") for k in kinds))
+        for k in kinds:
+            s += n * SOLVE_S[k] * _factor(wildcards.family) + (timeouts_s(n) if k != "NN" else 0)
+        return runtime_min(s, attempt)
+
+    return runtime
+
+
+def family_kind(wildcards):
+    """solve_mem's kind of a family's evaluation job: MPC's memory when any configuration builds one."""
+    kinds = {planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY}
+    return "MPC" if kinds & {"MPC", "DMP"} else "CBF"
+
+
 def relabel_runtime(n):
     """DAgger / continual relabelling of n instances."""
 
@@ -142,10 +164,10 @@ def generalise_runtime(families, n):
 
 
 # The small jobs (seconds each: joining shards, tables, pictures) run in the
-# main Snakemake process's machine; a cluster never queues them.
+# main Snakemake process's machine; a cluster never queues them (gather_eval:
+# evaluate.smk, which defines it only for sharded evaluation).
 localrules:
     demos,
-    gather_eval,
     portfolio_model,
     continual_probe,
     table4,

@@ -364,6 +364,8 @@ properties:
     required: [shards]
     properties:
       shards: {type: integer, minimum: 1}
+      # one job per family solving every configuration in turn (needs shards: 1)
+      per_family: {type: boolean, default: false}
   configurations:
     type: object
     minProperties: 1
