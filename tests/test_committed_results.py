@@ -30,7 +30,7 @@ def run() -> dict:
     meta = json.loads((RUN / "run.json").read_text())
     fams = meta["families"]
     assert fams and set(fams) <= set(cfgmod.load([str(CONFIG)])["families"])
-    assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures")) == sorted(fams), \
+    assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures", "generalisation")) == sorted(fams), \
         f"{RUN} must hold one directory per family of run.json, and no other"
     return meta
 
@@ -81,3 +81,25 @@ def test_the_comparison_sees_a_changed_number(tmp_path):
     df.loc[0, "rt_mean_ms"] *= 1.0001
     df.to_csv(tmp_path / "t.csv", index=False)
     assert _same_csv(src, src) and not _same_csv(src, tmp_path / "t.csv")
+
+
+def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
+    """The paper-scale generalisation matrix (`generalisation/{teacher}/{S1}.parquet`, the
+    `dualmp generalise` rows) gives the committed table."""
+    if "generalisation" in run.get("not_yet", {}):
+        pytest.skip("the generalisation matrix is not part of the committed paper-scale run yet")
+    from dualmp.configurations import S2_PLANNERS
+    from dualmp.generalise import GENERALIST
+
+    cfg = cfgmod.load([str(CONFIG)])
+    fams = cfg["generalisation"].get("families") or cfg["families"]
+    # the workflow's order (teacher, then each family's S1 and the generalist): the table's row order
+    rows = [str(RUN / "generalisation" / t / f"{src}.parquet") for t in dict(S2_PLANNERS) for src in [*fams, GENERALIST]]
+    assert sorted(rows) == sorted(str(p) for p in (RUN / "generalisation").glob("*/*.parquet"))
+    out = tmp_path / "g"
+    assert main(["generalisation", "--results", *rows, "--config", str(CONFIG), "--out", str(out),
+                 "--figure", str(tmp_path / "fig")]) == 0
+    for name in ("generalisation.md", "generalisation.csv"):
+        same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
+            else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
+        assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)}/generalisation differs from the committed one"
