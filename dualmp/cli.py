@@ -115,19 +115,14 @@ def _write_parquet(df, path: str) -> None:
     write_parquet(df, path)
 
 
-def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None = None,
-                   reg: dict | None = None):
-    """The planner named ``name``: a configuration of the config's registry (``reg``, else
-    resolved from ``cfg``), else one of the single systems (NN, CBF, MPC) with the config's
-    default settings (the bootstrap teachers and the continual-learning probes).
+def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None, reg: dict):
+    """The planner named ``name`` (checked by _check_planner): a configuration of the
+    config's registry ``reg``, else one of the single systems (NN, CBF, MPC) with the
+    config's default settings (the bootstrap teachers and the continual-learning probes).
     Returns (planner, settings hash)."""
-    from .configurations import registry
     from .solve import make_planner
 
     try:
-        if reg is None:
-            reg = registry(cfg) if cfg.get("configurations") else {}
-        _check_planner(name, reg)
         if name in reg:
             return reg[name].build(model, portfolio), reg[name].settings_hash
         return make_planner(name, cfg, model), ""

@@ -86,8 +86,7 @@ def test_the_comparison_sees_a_changed_number(tmp_path):
 def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
     """The paper-scale generalisation matrix (`generalisation/{teacher}/{S1}.parquet`, the
     `dualmp generalise` rows) gives the committed table."""
-    if "generalisation" in run.get("not_yet", {}):
-        pytest.skip("the generalisation matrix is not part of the committed paper-scale run yet")
+    assert "generalisation" not in run.get("not_yet", {})  # committed since session 7
     from dualmp.configurations import S2_PLANNERS
     from dualmp.generalise import GENERALIST
 

@@ -5,6 +5,7 @@
 import json
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 from dualmp.configurations import S2_PLANNERS, ConfigurationError, cold_partner, registry
 
@@ -47,12 +48,12 @@ def portfolio_table(w):
 
 def family_models(w):
     """Every S1 checkpoint a family's configurations evaluate (evaluate.per_family)."""
-    return sorted({m for p in REGISTRY for m in [REGISTRY[p].model_path(w.family)] if m is not None})
+    return sorted({m for p in REGISTRY for m in s1_model(SimpleNamespace(family=w.family, planner=p))})
 
 
 def family_portfolio(w):
     """The family's portfolio model table, when a configuration has a portfolio (evaluate.per_family)."""
-    return sorted({m for p in REGISTRY for m in [REGISTRY[p].portfolio_path(w.family)] if m is not None})
+    return sorted({m for p in REGISTRY for m in portfolio_table(SimpleNamespace(family=w.family, planner=p))})
 
 
 # Helpers of the stage files (kept here: `snakemake --lint` wants rules and

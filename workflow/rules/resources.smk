@@ -79,12 +79,17 @@ def solve_runtime(kind, split, shards):
     return runtime
 
 
+def _registry_kinds():
+    """SOLVE_S's key of every configuration of the registry, in its order."""
+    return [planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY]
+
+
 def family_solve_runtime(split):
     """One job solving every configuration of the registry on a family's split in turn
     (evaluate.per_family): one start-up, then each configuration's solves."""
 
     def runtime(wildcards, attempt):
-        kinds = [planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY]
+        kinds = _registry_kinds()
         n = _count(split)
         s = _startup(any(k in ("MPC", "DMP") for k in kinds))
         for k in kinds:
@@ -96,8 +101,7 @@ def family_solve_runtime(split):
 
 def family_kind(wildcards):
     """solve_mem's kind of a family's evaluation job: MPC's memory when any configuration builds one."""
-    kinds = {planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY}
-    return "MPC" if kinds & {"MPC", "DMP"} else "CBF"
+    return "MPC" if set(_registry_kinds()) & {"MPC", "DMP"} else "CBF"
 
 
 def relabel_runtime(n):
