@@ -1,7 +1,8 @@
 """Benchmarks (not tests): measured side by side in one run, medians and p90s.
 
-`dualmp bench s2` runs the CBF and each MPC solver option over the first N
-eval instances of every family and writes `reports/bench/s2.md` with the
+`dualmp bench s2` runs each CBF barrier and each MPC solver option over the
+first N instances of a split (eval, or probe to choose between them without
+the eval split) of every family and writes `reports/bench/s2.md` with the
 config used and the paper's numbers beside ours.
 """
 from __future__ import annotations
@@ -41,31 +42,50 @@ def _step_times(stats: dict) -> tuple[float, float]:
 
 
 def _bench_rows(planner, scs: list, family: str, variant: str, budget_s: float, **extra) -> list[dict]:
-    """Plan each instance once; strict success, wall time and per-step solver times."""
+    """Plan each instance once; strict success, wall and CPU time, per-step solver times.
+
+    CPU time is the process's, so it stays comparable when other jobs share the cores."""
     rows = []
     for sc in scs:
+        c0 = time.process_time()
         ro = solve_one(planner, sc, budget_s)
+        cpu_ms = 1e3 * (time.process_time() - c0)
         med, p90 = _step_times(ro.stats)
         rows.append({
             "family": family, "variant": variant, "instance_id": sc.instance_id,
             "success": bool(verify(sc, ro.states).success), "status": ro.status,
-            "runtime_ms": 1e3 * ro.wall_time_s, "steps": ro.steps,
+            "runtime_ms": 1e3 * ro.wall_time_s, "cpu_ms": cpu_ms, "steps": ro.steps,
             "step_median_ms": med, "step_p90_ms": p90, **extra,
         })
     return rows
 
 
+S2_OPTION = {"CBF": "barrier", "MPC": "solver"}  # what the part after the dash of a variant sets
+
+
+def variant_config(variant: str, cfg: dict) -> tuple[str, dict]:
+    """The planner name and the config of a variant: ``CBF``, ``CBF-superellipse``
+    (the CBF's ``barrier``), ``MPC``, ``MPC-ipopt`` (the MPC's ``solver``)."""
+    name, _, option = variant.partition("-")
+    if name not in S2_OPTION:
+        raise ValueError(f"unknown S2 variant {variant!r}: CBF[-barrier] or MPC[-solver]")
+    vcfg = {**cfg, "s2": {**cfg.get("s2", {})}}
+    if option:
+        key = name.lower()
+        vcfg["s2"][key] = {**(cfg.get("s2", {}).get(key) or {}), S2_OPTION[name]: option}
+    return name, vcfg
+
+
 def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, variants: list[str],
-             budget_s: float, log=print) -> pd.DataFrame:
+             budget_s: float, log=print, split: str = "eval") -> pd.DataFrame:
     """One row per (variant, instance): strict success, planning ms, per-step solve ms."""
     rows = []
+    for var in variants:
+        variant_config(var, cfg)  # every name checked before any work
     for fam in families:
-        scs = read_instances(instances_dir / fam / "eval.parquet")[:n]
+        scs = read_instances(instances_dir / fam / f"{split}.parquet")[:n]
         for var in variants:
-            name, _, solver = var.partition("-")
-            vcfg = {**cfg, "s2": {**cfg.get("s2", {})}}
-            if name == "MPC":
-                vcfg["s2"]["mpc"] = {**cfg["s2"].get("mpc", {}), "solver": solver}
+            name, vcfg = variant_config(var, cfg)
             planner = make_planner(name, vcfg)
             build = planner.prepare() if hasattr(planner, "prepare") else 0.0
             rows += _bench_rows(planner, scs, fam, var, budget_s, build_s=build)
@@ -78,7 +98,7 @@ def summarise_s2(df: pd.DataFrame) -> pd.DataFrame:
     g = df.groupby(["variant", "family"], sort=False)
     out = g.agg(n=("success", "size"), success=("success", "mean"),
                 mean_ms=("runtime_ms", "mean"), p90_ms=("runtime_ms", lambda v: np.percentile(v, 90)),
-                step_median_ms=("step_median_ms", "median"), step_p90_ms=("step_p90_ms", "median"),
+                cpu_ms=("cpu_ms", "mean"), step_median_ms=("step_median_ms", "median"), step_p90_ms=("step_p90_ms", "median"),
                 build_s=("build_s", "max")).reset_index()
     out["success"] *= 100
     paper = out.apply(lambda r: PAPER_S2[r.variant.split("-")[0]], axis=1)
@@ -100,31 +120,31 @@ def _write_report(lines: list[str], df: pd.DataFrame, out: Path, cfg_title: str,
     df.to_csv(out.with_suffix(".csv"), index=False)
 
 
-def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: float) -> None:
+def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: float, split: str = "eval") -> None:
     s = summarise_s2(df)
     out.parent.mkdir(parents=True, exist_ok=True)
     lines = [
         "# System-2 benchmark (`dualmp bench s2`)",
         "",
-        f"{n} eval instances per family (the first {n} of `data/instances/{{family}}/eval.parquet`), "
+        f"{n} {split} instances per family (the first {n} of `data/instances/{{family}}/{split}.parquet`), "
         f"every variant on the same instances in one run, one thread, on {platform.machine()} "
         f"({platform.processor() or 'cpu'}), Python {platform.python_version()}. Wall time {wall_s / 60:.1f} min.",
         "Success is the strict check (`metrics.verify`: swept disc on every segment, workspace, goal "
         "tolerance, horizon). Planning time is the closed-loop wall time per instance; the one-off NLP build "
-        "(`build_s`) is excluded. Per-step times: median over instances of each instance's median / p90 "
+        "(`build_s`) is excluded; CPU ms is the process time of the same call. Per-step times: median over instances of each instance's median / p90 "
         "solver time per step.",
         "",
         "Targets (issue): CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
         "",
-        "| variant | family | n | success % | paper % | mean ms | p90 ms | target ms | paper ms | step median ms | step p90 ms | build s |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| variant | family | n | success % | paper % | mean ms | p90 ms | CPU ms | target ms | paper ms | step median ms | step p90 ms | build s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in s.itertuples(index=False):
         ok_s = "✓" if r.success >= r.paper_success else "✗"
         ok_t = "✓" if r.mean_ms <= r.target_ms else "✗"
         lines.append(
             f"| {r.variant} | {r.family} | {r.n} | {r.success:.1f} {ok_s} | {r.paper_success:.1f} | "
-            f"{r.mean_ms:.0f} {ok_t} | {r.p90_ms:.0f} | {r.target_ms:.0f} | {r.paper_ms:.0f} | "
+            f"{r.mean_ms:.0f} {ok_t} | {r.p90_ms:.0f} | {r.cpu_ms:.0f} | {r.target_ms:.0f} | {r.paper_ms:.0f} | "
             f"{r.step_median_ms:.2f} | {r.step_p90_ms:.2f} | {r.build_s:.2f} |")
     _write_report(lines, df, out, "Config used (`s2` section)", cfg.get("s2", {}))
 
@@ -132,8 +152,9 @@ def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: floa
 def run_s2(args, cfg: dict, log=print) -> None:
     t0 = time.perf_counter()
     fams = args.families or list(cfg["families"])
-    df = bench_s2(Path(args.instances_dir), fams, args.n, cfg, args.variants, args.timeout, log)
-    write_s2_report(df, Path(args.out), cfg, args.n, time.perf_counter() - t0)
+    split = args.split or "eval"
+    df = bench_s2(Path(args.instances_dir), fams, args.n, cfg, args.variants, args.timeout, log, split=split)
+    write_s2_report(df, Path(args.out), cfg, args.n, time.perf_counter() - t0, split=split)
     log(f"wrote {args.out}")
 
 

@@ -610,7 +610,10 @@ def cmd_bench(a: argparse.Namespace) -> None:
     if a.what == "s2":
         from .bench import run_s2
 
-        run_s2(a, cfg, log=_log)
+        try:
+            run_s2(a, cfg, log=_log)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(str(exc)) from None
     elif a.what == "s1":
         from .bench import run_s1
 
@@ -810,13 +813,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
-    s.add_argument("--n", type=int, default=20, help="eval instances per family")
+    s.add_argument("--n", type=int, default=20, help="instances per family (the split's first n)")
     s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.tight.robust_set)")
     s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
-                   help="s2: solver variants; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
+                   help="s2: CBF[-barrier] and MPC[-solver] variants, e.g. CBF-superellipse MPC-ipopt; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
                         "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object")
-    s.add_argument("--split", help="s1: the split (default eval); handover, quality, ood: the split to tune on (default probe)")
+    s.add_argument("--split", help="s1, s2: the split (default eval); handover, quality, ood: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
     s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1, ood: the teachers' models to run (default both)")
     s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")

@@ -1,0 +1,39 @@
+"""`dualmp bench s2`: variants set the CBF barrier or the MPC solver, on any split."""
+from __future__ import annotations
+
+import pytest
+
+from dualmp.bench import bench_s2, summarise_s2, variant_config, write_s2_report
+from dualmp.families import generate_split
+from dualmp.scenario import InstanceFileError, write_instances
+from dualmp.solve import make_planner
+
+
+def test_variant_config_sets_the_option(paper_cfg):
+    name, cfg = variant_config("CBF-superellipse", paper_cfg)
+    assert name == "CBF" and make_planner(name, cfg).settings.barrier == "superellipse"
+    name, cfg = variant_config("CBF", paper_cfg)
+    assert make_planner(name, cfg).settings.barrier == "distance"  # the config's default
+    name, cfg = variant_config("MPC-ipopt", paper_cfg)
+    assert name == "MPC" and cfg["s2"]["mpc"]["solver"] == "ipopt"
+    assert paper_cfg["s2"]["mpc"]["solver"] == "fatrop"  # the caller's config is not changed
+    with pytest.raises(ValueError, match="unknown S2 variant"):
+        variant_config("RRT-star", paper_cfg)
+
+
+def test_bench_s2_on_the_probe_split(tmp_path, test_cfg):
+    fam = "LS"
+    write_instances(generate_split(fam, "probe", test_cfg)[:1], tmp_path / fam / "probe.parquet")
+    df = bench_s2(tmp_path, [fam], 1, test_cfg, ["CBF", "CBF-superellipse"], 30.0, log=lambda *_: None,
+                  split="probe")
+    assert list(df.variant) == ["CBF", "CBF-superellipse"]
+    assert set(df.instance_id) == {f"{fam}-probe-0000"}
+    assert (df.cpu_ms > 0).all() and (df.runtime_ms > 0).all()
+    s = summarise_s2(df)
+    assert list(s.n) == [1, 1] and s.paper_success.tolist() == [96.0, 96.0]
+    out = tmp_path / "s2.md"
+    write_s2_report(df, out, test_cfg, 1, 1.0, split="probe")
+    text = out.read_text()
+    assert "1 probe instances per family" in text and "| CBF-superellipse | LS | 1 |" in text
+    with pytest.raises(InstanceFileError, match="eval.parquet does not exist"):
+        bench_s2(tmp_path, [fam], 1, test_cfg, ["CBF"], 30.0, log=lambda *_: None, split="eval")
