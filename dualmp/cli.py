@@ -276,6 +276,16 @@ def cmd_pareto(a: argparse.Namespace) -> None:
     _log(f"wrote {', '.join(str(p) for p in paths)}")
 
 
+def cmd_portfolio_bound(a: argparse.Namespace) -> None:
+    from .reports.portfolio_bound import portfolio_bound, write_portfolio_bound
+
+    try:
+        paths = write_portfolio_bound(portfolio_bound(a.results_dir, a.families), a.out)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    _log(f"wrote {', '.join(str(p) for p in paths)}")
+
+
 def cmd_demos(a: argparse.Namespace) -> None:
     """Successful teacher rollouts -> one row per state-control pair."""
     import numpy as np
@@ -738,6 +748,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--csv", default="reports/tables/pareto.csv", help="the plotted numbers (default reports/tables/pareto.csv)")
     s.add_argument("--figure", default="reports/figures/pareto", help="path stem: writes .png and .pdf")
     s.set_defaults(func=cmd_pareto)
+
+    s = sub.add_parser("portfolio-bound", help="the portfolio MC against an oracle over DMP-CBF's S1 and both S2s")
+    s.add_argument("--results-dir", default="data/results", help="holds {family}/{planner}.parquet (default data/results)")
+    s.add_argument("--families", nargs="+", required=True, help="families, in table order")
+    s.add_argument("--out", required=True, help="directory of portfolio_bound.{md,csv}")
+    s.set_defaults(func=cmd_portfolio_bound)
 
     s = sub.add_parser("demos", help="bootstrap demonstrations from a teacher's results and trajectories")
     s.add_argument("--family", required=True, help="the family the results belong to")

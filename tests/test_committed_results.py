@@ -102,3 +102,13 @@ def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
         same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
             else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
         assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)}/generalisation differs from the committed one"
+
+
+def test_portfolio_bound_rebuilds_from_the_committed_results(tmp_path, run):
+    """The portfolio MC against its oracle (`dualmp portfolio-bound`) on the committed rows."""
+    out = tmp_path / "pb"
+    assert main(["portfolio-bound", "--results-dir", str(RUN), "--families", *run["families"], "--out", str(out)]) == 0
+    for name in ("portfolio_bound.md", "portfolio_bound.csv"):
+        same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
+            else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
+        assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)} differs from the committed one"
