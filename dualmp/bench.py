@@ -81,9 +81,9 @@ def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, varian
     """One row per (variant, instance): strict success, planning ms, per-step solve ms."""
     rows = []
     for var in variants:
-        variant_config(var, cfg)  # every name checked before any work
-    for fam in families:
-        scs = read_instances(instances_dir / fam / f"{split}.parquet")[:n]
+        variant_config(var, cfg)  # every name and every instance file checked before any work
+    sets = {fam: read_instances(instances_dir / fam / f"{split}.parquet")[:n] for fam in families}
+    for fam, scs in sets.items():
         for var in variants:
             name, vcfg = variant_config(var, cfg)
             planner = make_planner(name, vcfg)

@@ -37,3 +37,7 @@ def test_bench_s2_on_the_probe_split(tmp_path, test_cfg):
     assert "1 probe instances per family" in text and "| CBF-superellipse | LS | 1 |" in text
     with pytest.raises(InstanceFileError, match="eval.parquet does not exist"):
         bench_s2(tmp_path, [fam], 1, test_cfg, ["CBF"], 30.0, log=lambda *_: None, split="eval")
+    said = []
+    with pytest.raises(InstanceFileError, match="DC/probe.parquet does not exist"):  # before LS is solved
+        bench_s2(tmp_path, [fam, "DC"], 1, test_cfg, ["CBF"], 30.0, log=said.append, split="probe")
+    assert said == []
