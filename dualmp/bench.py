@@ -80,12 +80,11 @@ def bench_s2(instances_dir: Path, families: list[str], n: int, cfg: dict, varian
              budget_s: float, log=print, split: str = "eval") -> pd.DataFrame:
     """One row per (variant, instance): strict success, planning ms, per-step solve ms."""
     rows = []
-    for var in variants:
-        variant_config(var, cfg)  # every name and every instance file checked before any work
+    # every name and every instance file checked before any work
+    configs = {var: variant_config(var, cfg) for var in variants}
     sets = {fam: read_instances(instances_dir / fam / f"{split}.parquet")[:n] for fam in families}
     for fam, scs in sets.items():
-        for var in variants:
-            name, vcfg = variant_config(var, cfg)
+        for var, (name, vcfg) in configs.items():
             planner = make_planner(name, vcfg)
             build = planner.prepare() if hasattr(planner, "prepare") else 0.0
             rows += _bench_rows(planner, scs, fam, var, budget_s, build_s=build)

@@ -59,13 +59,13 @@ def portfolio_bound(results_dir: str | Path, families: Sequence[str]) -> pd.Data
     """One row per family and a macro row (means over families, the ratio of the
     family-averaged means with a family-stratified paired bootstrap interval)."""
     res = load_results(results_dir, families, PLANNERS)
-    rows, groups = [], []
+    rows, runtimes = [], []
     for fam in families:
         r = res[fam]
         o = oracle(r["DMP-CBF"], r["MPC"])
         rts = [r[a]["runtime_ms"].to_numpy(float) for a in ARMS] + [o["runtime_ms"].to_numpy(float)]
         oks = [r[a]["success"].to_numpy(bool) for a in ARMS] + [o["success"].to_numpy(bool)]
-        groups.append((rts, oks))
+        runtimes.append(rts)
         row = {"family": fam, "n": len(o), "mpc_calls_needed": int(o["call_mpc"].sum())}
         for name, rt, ok in zip((*ARMS, "oracle"), rts, oks):
             row[f"{name}_success_pct"] = 100 * ok.mean()
@@ -81,7 +81,7 @@ def portfolio_bound(results_dir: str | Path, families: Sequence[str]) -> pd.Data
             macro[c] = float(np.mean([r[c] for r in rows]))
     for key, j in (("portfolio", 2), ("oracle", 3)):
         macro[f"{key}_x_faster"], macro[f"{key}_x_lo"], macro[f"{key}_x_hi"] = paired_bootstrap(
-            [[g[0][j], g[0][0], g[0][1]] for g in groups], _x_faster)
+            [[rts[j], rts[0], rts[1]] for rts in runtimes], _x_faster)
     return pd.DataFrame([*rows, macro], columns=list(COLUMNS))
 
 
