@@ -30,7 +30,7 @@ def run() -> dict:
     meta = json.loads((RUN / "run.json").read_text())
     fams = meta["families"]
     assert fams and set(fams) <= set(cfgmod.load([str(CONFIG)])["families"])
-    assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures", "generalisation")) == sorted(fams), \
+    assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures", "generalisation", "continual")) == sorted(fams), \
         f"{RUN} must hold one directory per family of run.json, and no other"
     return meta
 
@@ -112,3 +112,15 @@ def test_portfolio_bound_rebuilds_from_the_committed_results(tmp_path, run):
         same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
             else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
         assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)} differs from the committed one"
+
+
+def test_table4_rebuilds_from_the_committed_probe_rows(tmp_path, run):
+    """Table 4 at paper scale (`continual/{family}/{teacher}/probe.parquet`, the probe-gather rows)."""
+    assert "continual" not in run.get("not_yet", {})
+    cfg = cfgmod.load([str(CONFIG)])
+    probes = [str(RUN / "continual" / f / t / "probe.parquet") for f in run["families"] for t in ("cbf", "mpc")]
+    assert sorted(probes) == sorted(str(p) for p in (RUN / "continual").glob("*/*/probe.parquet"))
+    out = tmp_path / "t4"
+    assert main(["table4", "--probes", *probes, "--blocks", str(cfg["continual"]["blocks"]), "--out", str(out),
+                 "--figures", str(tmp_path / "fig")]) == 0
+    _same_files(out, RUN / "tables")
