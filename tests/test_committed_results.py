@@ -7,6 +7,8 @@ commit, and `tables/` holds the tables built from exactly those rows.
 Rebuilding the tables from the committed rows with today's code must give the
 committed files (the printed tables exactly, the CSVs to 1e-9): a table that no longer follows from its data,
 or code that changes a published number, fails here.
+The medium config's Table 4 (`reports/tables/table4.*`) is checked the same way against
+its probe rows under `reports/results/medium/continual/`.
 """
 from __future__ import annotations
 
@@ -51,7 +53,7 @@ def _same_files(built: Path, committed: Path) -> list[str]:
     assert names, f"nothing was built in {built}"
     differ = [n for n in names if not (_same_csv(built / n, committed / n) if n.endswith(".csv")
                                        else (built / n).read_bytes() == (committed / n).read_bytes())]
-    assert not differ, f"rebuilt from {RUN.relative_to(ROOT)}, these differ from {committed.relative_to(ROOT)}: {differ}"
+    assert not differ, f"rebuilt from the committed rows, these differ from {committed.relative_to(ROOT)}: {differ}"
     return names
 
 
@@ -124,3 +126,19 @@ def test_table4_rebuilds_from_the_committed_probe_rows(tmp_path, run):
     assert main(["table4", "--probes", *probes, "--blocks", str(cfg["continual"]["blocks"]), "--out", str(out),
                  "--figures", str(tmp_path / "fig")]) == 0
     _same_files(out, RUN / "tables")
+
+
+MEDIUM_CL = ROOT / "reports" / "results" / "medium" / "continual"
+
+
+def test_medium_table4_rebuilds_from_its_committed_probe_rows(tmp_path):
+    """`reports/tables/table4.*` is the medium config's continual stage (blocks of 20 eval
+    instances); its probe rows are committed under `reports/results/medium/continual/`."""
+    cfg = cfgmod.load([str(CONFIG), str(ROOT / "config" / "medium.yaml")])
+    probes = [str(MEDIUM_CL / f / t / "probe.parquet") for f in cfg["families"] for t in ("cbf", "mpc")]
+    assert sorted(probes) == sorted(str(p) for p in MEDIUM_CL.glob("*/*/probe.parquet"))
+    out = tmp_path / "t4"
+    assert main(["table4", "--probes", *probes, "--blocks", str(cfg["continual"]["blocks"]), "--out", str(out),
+                 "--figures", str(tmp_path / "fig")]) == 0
+    assert _same_files(out, ROOT / "reports" / "tables") == sorted(
+        ["table4.md", "table4.csv", "table4.tex", "table4_teachers.csv"])
