@@ -34,6 +34,11 @@ PAPER_SETTINGS = {
 }
 
 
+def _count(n: int, noun: str) -> str:
+    """'1 shard', '4 shards'."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def _g(x: float) -> str:
     return f"{x:g}"
 
@@ -102,7 +107,7 @@ def settings_rows(cfg: Mapping, base: Mapping, dagger: Mapping | None, continual
         ("Continual-learning block size and ordering seed",
          f"{n_eval / blocks:g} ({n_eval} eval / {blocks} blocks) / {cl['seed']}", PAPER_SETTINGS["block"]),
         ("Evaluation and DAgger workers",
-         f"Snakemake jobs: {cfg['evaluate']['shards']} shards per (family, configuration), "
+         f"Snakemake jobs: {_count(cfg['evaluate']['shards'], 'shard')} per (family, configuration), "
          f"{cfg['s2']['bootstrap_shards']} per bootstrap (family, teacher); one thread each", PAPER_SETTINGS["workers"]),
         ("Integration step and rollout horizon", f"{_g(cfg['robot']['dt'])} s / {cfg['robot']['horizon']} steps",
          PAPER_SETTINGS["dt_horizon"]),
