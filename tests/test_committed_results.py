@@ -100,45 +100,41 @@ def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
     out = tmp_path / "g"
     assert main(["generalisation", "--results", *rows, "--config", str(CONFIG), "--out", str(out),
                  "--figure", str(tmp_path / "fig")]) == 0
-    for name in ("generalisation.md", "generalisation.csv"):
-        same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
-            else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
-        assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)}/generalisation differs from the committed one"
+    assert _same_files(out, RUN / "tables") == ["generalisation.csv", "generalisation.md"]
 
 
 def test_portfolio_bound_rebuilds_from_the_committed_results(tmp_path, run):
     """The portfolio MC against its oracle (`dualmp portfolio-bound`) on the committed rows."""
     out = tmp_path / "pb"
     assert main(["portfolio-bound", "--results-dir", str(RUN), "--families", *run["families"], "--out", str(out)]) == 0
-    for name in ("portfolio_bound.md", "portfolio_bound.csv"):
-        same = _same_csv(out / name, RUN / "tables" / name) if name.endswith(".csv") \
-            else (out / name).read_bytes() == (RUN / "tables" / name).read_bytes()
-        assert same, f"{name} rebuilt from {RUN.relative_to(ROOT)} differs from the committed one"
+    assert _same_files(out, RUN / "tables") == ["portfolio_bound.csv", "portfolio_bound.md"]
 
 
-def test_table4_rebuilds_from_the_committed_probe_rows(tmp_path, run):
-    """Table 4 at paper scale (`continual/{family}/{teacher}/probe.parquet`, the probe-gather rows)."""
-    assert "continual" not in run.get("not_yet", {})
-    cfg = cfgmod.load([str(CONFIG)])
-    probes = [str(RUN / "continual" / f / t / "probe.parquet") for f in run["families"] for t in ("cbf", "mpc")]
-    assert sorted(probes) == sorted(str(p) for p in (RUN / "continual").glob("*/*/probe.parquet"))
+TABLE4 = ["table4.csv", "table4.md", "table4.tex", "table4_teachers.csv"]
+
+
+def _rebuild_table4(cl_dir: Path, cfg: dict, tmp_path: Path) -> Path:
+    """Table 4 from the committed `{cl_dir}/{family}/{teacher}/probe.parquet` rows (the
+    probe-gather files), in the workflow's order; every committed probe file is used."""
+    probes = [str(cl_dir / f / t / "probe.parquet") for f in cfg["families"] for t in ("cbf", "mpc")]
+    assert sorted(probes) == sorted(str(p) for p in cl_dir.glob("*/*/probe.parquet"))
     out = tmp_path / "t4"
     assert main(["table4", "--probes", *probes, "--blocks", str(cfg["continual"]["blocks"]), "--out", str(out),
                  "--figures", str(tmp_path / "fig")]) == 0
-    _same_files(out, RUN / "tables")
+    return out
 
 
-MEDIUM_CL = ROOT / "reports" / "results" / "medium" / "continual"
+def test_table4_rebuilds_from_the_committed_probe_rows(tmp_path, run):
+    """Table 4 at paper scale."""
+    assert "continual" not in run.get("not_yet", {})
+    cfg = cfgmod.load([str(CONFIG)])
+    assert cfg["families"] == run["families"]
+    assert _same_files(_rebuild_table4(RUN / "continual", cfg, tmp_path), RUN / "tables") == TABLE4
 
 
 def test_medium_table4_rebuilds_from_its_committed_probe_rows(tmp_path):
     """`reports/tables/table4.*` is the medium config's continual stage (blocks of 20 eval
     instances); its probe rows are committed under `reports/results/medium/continual/`."""
     cfg = cfgmod.load([str(CONFIG), str(ROOT / "config" / "medium.yaml")])
-    probes = [str(MEDIUM_CL / f / t / "probe.parquet") for f in cfg["families"] for t in ("cbf", "mpc")]
-    assert sorted(probes) == sorted(str(p) for p in MEDIUM_CL.glob("*/*/probe.parquet"))
-    out = tmp_path / "t4"
-    assert main(["table4", "--probes", *probes, "--blocks", str(cfg["continual"]["blocks"]), "--out", str(out),
-                 "--figures", str(tmp_path / "fig")]) == 0
-    assert _same_files(out, ROOT / "reports" / "tables") == sorted(
-        ["table4.md", "table4.csv", "table4.tex", "table4_teachers.csv"])
+    medium = ROOT / "reports" / "results" / "medium" / "continual"
+    assert _same_files(_rebuild_table4(medium, cfg, tmp_path), ROOT / "reports" / "tables") == TABLE4
