@@ -35,7 +35,9 @@ from .configurations import Configuration, registry
 from .rollout import solve_one
 from .scenario import read_instances
 from .solve import result_row
-from .reports.tables import Cell, _md_table, bootstrap_ci, macro_bootstrap_ci, macro_point, paired_bootstrap, point
+from .reports.cells import Cell
+from .reports.render import md_table
+from .reports.stats import bootstrap_ci, macro_bootstrap_ci, macro_point, paired_bootstrap, point
 
 TERMS = ("quality", "eta_path", "eta_smooth", "eta_clear")
 DEFAULT_VARIANTS = ("CBF", "MPC", "NN", "DMP-CBF", "DMP-MPC")
@@ -214,17 +216,17 @@ def report(df: pd.DataFrame, variants: list[Variant], fams: list[str], split: st
          "## Variants", ""]
     L += [f"* `{v.label}`: settings hash {v.conf.settings_hash}" for v in variants]
     L += ["", "## Macro-averages", "",
-          _md_table(["variant", "success %", "mean ms", "mean Q", "median gap mm", "vs", "runtime ratio",
-                     "Q ratio", "min Δ success (pp)"], macro(df, variants, fams)), "",
+          md_table(["variant", "success %", "mean ms", "mean Q", "median gap mm", "vs", "runtime ratio",
+                    "Q ratio", "min Δ success (pp)"], macro(df, variants, fams)), "",
           "Runtime ratio = family-averaged mean runtime / that of `vs` on the same instances; Q ratio = the "
           "same for mean Q over each one's own successes; min Δ success = the worst family's success "
           "difference against `vs` (percentage points); paired, family-stratified bootstrap CIs.", ""]
     loss = s1_losses(df, variants, fams)
     if loss:
         L += ["## Where S1 loses quality (instances both solve)", "",
-              _md_table(["S1", "teacher", "family", "n", "η_path S1", "η_path T", "η_smooth S1", "η_smooth T",
-                         "η_clear S1", "η_clear T", "Q S1", "Q T", "median gap S1 mm", "median gap T mm"], loss), ""]
+              md_table(["S1", "teacher", "family", "n", "η_path S1", "η_path T", "η_smooth S1", "η_smooth T",
+                        "η_clear S1", "η_clear T", "Q S1", "Q T", "median gap S1 mm", "median gap T mm"], loss), ""]
     L += ["## Per family", "",
-          _md_table(["variant", "family", "n", "success %", "mean ms", "mean Q", "η_path", "η_smooth", "η_clear",
-                     "median gap mm", "S1 solves", "below bar", "polished"], per_family(df, variants, fams)), ""]
+          md_table(["variant", "family", "n", "success %", "mean ms", "mean Q", "η_path", "η_smooth", "η_clear",
+                    "median gap mm", "S1 solves", "below bar", "polished"], per_family(df, variants, fams)), ""]
     return "\n".join(L)

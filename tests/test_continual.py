@@ -7,7 +7,7 @@ import pytest
 
 from dualmp.reports.continual import (PROBE_COLUMNS, macro_deltas, plot_continual, probe_frame, stage_names,
                                      table4, teacher_difference, write_table4)
-from dualmp.reports.tables import N_BOOT, SEED
+from dualmp.reports.stats import N_BOOT, SEED
 
 
 def _stage(tmp_path, name, success, quality):
@@ -82,7 +82,7 @@ def test_figures_are_a_grid_with_bands_and_paper_markers(tmp_path):
     from PIL import Image
 
     from dualmp.reports.cl_bands import with_q_intervals
-    from dualmp.reports.tables import bootstrap_ci
+    from dualmp.reports.stats import bootstrap_ci
 
     stages = stage_names(1)
     rng = np.random.default_rng(0)

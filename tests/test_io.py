@@ -35,12 +35,12 @@ KILL_CASES = {
         """
         import pandas as pd
         from pathlib import Path
-        from dualmp.reports.tables import _write
+        from dualmp.reports.render import write_md_csv_tex
         def half_then_die(self, text, *a, **k):
             open(self, "w").write(text[: len(text) // 2])
             os.kill(os.getpid(), signal.SIGKILL)
         Path.write_text = half_then_die
-        _write(Path(TARGET).parent, "table2", "# a table\\n" * 50, pd.DataFrame({"a": [1]}), "tex")
+        write_md_csv_tex(Path(TARGET).parent, "table2", "# a table\\n" * 50, pd.DataFrame({"a": [1]}), "tex")
         """,
     ),
     "training_log": (

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from dualmp.configurations import registry
-from dualmp.reports.tables import (N_BOOT, PAPER_TABLE2, PAPER_TABLE3, SEED, bootstrap_ci, build_tables,
-                                   macro_bootstrap_ci, wilson_interval)
+from dualmp.reports.stats import N_BOOT, SEED, bootstrap_ci, macro_bootstrap_ci, wilson_interval
+from dualmp.reports.tables import PAPER_TABLE2, PAPER_TABLE3, build_tables
 from dualmp.solve import RESULT_COLUMNS
 from report_helpers import write_results
 
@@ -326,5 +326,5 @@ def test_an_ablation_with_a_study_uses_the_shared_instances(tmp_path):
     assert ab.loc[("DMP-MPC-s", "A"), "rt_ratio"] == pytest.approx(2.0)
     assert "the first 4 eval instances" in paths[0].read_text()
     with pytest.raises(ValueError, match="covers 4 instances"):  # without the shared count: unlike things
-        from dualmp.reports.tables import load_results
+        from dualmp.reports.load import load_results
         load_results(tmp_path / "r", FAMILIES, ["DMP-MPC", "DMP-MPC-s"])

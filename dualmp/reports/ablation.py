@@ -16,9 +16,10 @@ from typing import Any, Sequence
 import pandas as pd
 
 from ..configurations import Configuration, shared_count
-from .tables import (CI_NOTE, Cell, N_BOOT, SEED, _boot_cell, _cells_csv, _macro_cell, _md_table, _mean_difference,
-                     _q, _rate_cell, _ratio_of_means, _tex_escape, _tex_table, _write, load_results,
-                     paired_bootstrap)
+from .cells import CI_NOTE, Cell, boot_cell, cells_csv, macro_cell, rate_cell
+from .load import load_results, success_values
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
+from .stats import N_BOOT, SEED, mean_difference, paired_bootstrap, ratio_of_means
 
 METRICS = (("success_pct", "Success (%)"), ("rt_mean_ms", "Mean runtime (ms)"), ("q_mean", "Mean Q"),
            ("s1_solves", "S1 solves"))
@@ -45,7 +46,7 @@ def _values(d: pd.DataFrame, key: str):
     if key == "rt_mean_ms":
         return d["runtime_ms"].to_numpy(float)
     if key == "q_mean":
-        return _q(d)
+        return success_values(d)
     if key == "s1_solves":
         return (d["solved_by"] == "S1").to_numpy(float)
     return 100.0 * d["success"].to_numpy(float)
@@ -60,20 +61,20 @@ def ablation(res: dict[str, dict[str, pd.DataFrame]], ladder: Sequence[str]) -> 
         for f in fams:
             d = res[f][n]
             s = d["success"].to_numpy(bool)
-            cells["success_pct"][f] = _rate_cell(int(s.sum()), len(s), 100.0, 1)
-            cells["rt_mean_ms"][f] = _boot_cell(_values(d, "rt_mean_ms"), "mean", None)
-            cells["q_mean"][f] = _boot_cell(_q(d), "mean", 3)
-            cells["s1_solves"][f] = _rate_cell(int((d["solved_by"] == "S1").sum()), len(d), float(len(d)), 0)
+            cells["success_pct"][f] = rate_cell(int(s.sum()), len(s), 100.0, 1)
+            cells["rt_mean_ms"][f] = boot_cell(_values(d, "rt_mean_ms"), "mean", None)
+            cells["q_mean"][f] = boot_cell(success_values(d), "mean", 3)
+            cells["s1_solves"][f] = rate_cell(int((d["solved_by"] == "S1").sum()), len(d), float(len(d)), 0)
         for key, stat, dec in (("success_pct", "pct", 1), ("rt_mean_ms", "mean", None), ("q_mean", "mean", 3),
                                ("s1_solves", "sum", 1)):
             groups = [_values(res[f][n], key) / (100.0 if key == "success_pct" else 1.0) for f in fams]
-            cells[key]["macro"] = _macro_cell(groups, stat, dec)
+            cells[key]["macro"] = macro_cell(groups, stat, dec)
         step: dict[str, dict[str, Cell]] = {k: {} for k, _ in STEP_METRICS}
         if i:
             p = ladder[i - 1]
-            for key, vkey, fn, dec in (("d_success", "success_pct", _mean_difference, 1),
-                                       ("rt_ratio", "rt_mean_ms", _ratio_of_means, 3),
-                                       ("d_q", "q_mean", _mean_difference, 3)):
+            for key, vkey, fn, dec in (("d_success", "success_pct", mean_difference, 1),
+                                       ("rt_ratio", "rt_mean_ms", ratio_of_means, 3),
+                                       ("d_q", "q_mean", mean_difference, 3)):
                 pairs = {f: (_values(res[f][n], vkey), _values(res[f][p], vkey)) for f in fams}
                 for f in fams:
                     step[key][f] = Cell(*paired_bootstrap([pairs[f]], fn), dec)
@@ -96,19 +97,19 @@ def write_ablation(results_dir: str | Path, out_dir: str | Path, families: Seque
              for i, n in enumerate(ladder)}
     cols = ["macro"] + fams
     md = ["# Ablation: from the paper's configuration to ours, one change at a time\n",
-          _md_table(["Step", "Configuration", "Change from the step before"],
-                    [[str(i), reg[n].label, "; ".join(steps[n])] for i, n in enumerate(ladder)]), ""]
+          md_table(["Step", "Configuration", "Change from the step before"],
+                   [[str(i), reg[n].label, "; ".join(steps[n])] for i, n in enumerate(ladder)]), ""]
     blocks = []
     for key, title in METRICS:
         rows = [[reg[n].label] + [ab[n]["cells"][key][c].md() for c in cols] for n in ladder]
-        md += [f"## {title}\n", _md_table(["Configuration"] + cols, rows), ""]
-        blocks.append((title, [[_tex_escape(reg[n].label)] + [ab[n]["cells"][key][c].tex() for c in cols]
+        md += [f"## {title}\n", md_table(["Configuration"] + cols, rows), ""]
+        blocks.append((title, [[tex_escape(reg[n].label)] + [ab[n]["cells"][key][c].tex() for c in cols]
                                for n in ladder]))
     for key, title in STEP_METRICS:
         rows = [[reg[n].label] + [ab[n]["step"][key][c].md() for c in cols] for n in ladder[1:]]
-        md += [f"## What the step buys: {title} against the step before\n", _md_table(["Configuration"] + cols, rows), ""]
+        md += [f"## What the step buys: {title} against the step before\n", md_table(["Configuration"] + cols, rows), ""]
         blocks.append((f"{title} against the step before",
-                       [[_tex_escape(reg[n].label)] + [ab[n]["step"][key][c].tex() for c in cols] for n in ladder[1:]]))
+                       [[tex_escape(reg[n].label)] + [ab[n]["step"][key][c].tex() for c in cols] for n in ladder[1:]]))
     n_inst = {f: len(res[f][ladder[0]]) for f in fams}
     md.append(f"Instances per family: {', '.join(f'{f} {n_inst[f]}' for f in fams)}"
               + (f" (the first {first} eval instances of each family: the ladder's studies are evaluated on those)"
@@ -121,8 +122,8 @@ def write_ablation(results_dir: str | Path, out_dir: str | Path, families: Seque
     for i, n in enumerate(ladder):
         for c in cols:
             rows.append({"step": i, "planner": n, "label": reg[n].label, "change": "; ".join(steps[n]), "family": c,
-                         **_cells_csv({k: ab[n]["cells"][k][c] for k, _ in METRICS}),
-                         **(_cells_csv({k: ab[n]["step"][k][c] for k, _ in STEP_METRICS}) if i else {})})
-    tex = _tex_table("Ablation from the paper's configuration to ours (95 % CI in brackets).", ["Configuration"] + cols,
-                     blocks)
-    return _write(Path(out_dir), "ablation", "\n".join(md), pd.DataFrame(rows), tex)
+                         **cells_csv({k: ab[n]["cells"][k][c] for k, _ in METRICS}),
+                         **(cells_csv({k: ab[n]["step"][k][c] for k, _ in STEP_METRICS}) if i else {})})
+    tex = tex_table("Ablation from the paper's configuration to ours (95 % CI in brackets).", ["Configuration"] + cols,
+                    blocks)
+    return write_md_csv_tex(Path(out_dir), "ablation", "\n".join(md), pd.DataFrame(rows), tex)

@@ -3,8 +3,8 @@
 Why: a 6 × 6 table of intervals is hard to compare by eye; the same numbers
 as dots with whiskers show at once which differences are larger than their
 uncertainty.  The numbers are computed from the result files with the same
-estimators as the tables (``tables.wilson_interval`` for a family's success,
-``tables.bootstrap_ci`` for its mean runtime, ``tables.macro_bootstrap_ci`` for
+estimators as the tables (``stats.wilson_interval`` for a family's success,
+``stats.bootstrap_ci`` for its mean runtime, ``stats.macro_bootstrap_ci`` for
 the macro-averages of Table 2), so chart and tables agree to the last digit;
 the plotted values are written beside the figure as CSV.  Runtime is on a log
 axis: the planners differ by orders of magnitude.
@@ -23,8 +23,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from .figures import planner_styles, save_figure  # noqa: E402
-from .tables import (bootstrap_ci, load_results, macro_bootstrap_ci, macro_point, point,  # noqa: E402
-                     wilson_interval, write_text)
+from ..io import write_text  # noqa: E402
+from .load import load_results  # noqa: E402
+from .stats import bootstrap_ci, macro_bootstrap_ci, macro_point, point, wilson_interval  # noqa: E402
 
 MACRO = "Macro"
 CHART_COLUMNS = ("planner", "family", "n", "success_pct", "success_pct_lo", "success_pct_hi",

@@ -3,7 +3,7 @@
 Why: Table 4 carries Wilson intervals for success but none for the mean Q of
 S1's successes; a band drawn without one would be invented.  This adds
 ``q_{stage}_lo/_hi`` (95 % percentile bootstrap of the mean Q over the
-stage's successful probe rollouts, ``tables.bootstrap_ci``) to a copy of the
+stage's successful probe rollouts, ``stats.bootstrap_ci``) to a copy of the
 table4 frame for the figures only; columns table4 already has are kept.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from .tables import bootstrap_ci
+from .stats import bootstrap_ci
 
 
 def with_q_intervals(t4: pd.DataFrame, probes: dict[tuple[str, str], pd.DataFrame],

@@ -25,7 +25,7 @@ from typing import Iterable, Sequence
 
 import pandas as pd
 
-from .tables import _md_table, _tex_escape, _tex_table, _write
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 
 LIBRARIES = ("dualmp", "numpy", "pandas", "pyarrow", "torch", "casadi", "qpsolvers", "piqp", "matplotlib",
              "snakemake")
@@ -220,17 +220,18 @@ def write_compute(stages: pd.DataFrame, fams: pd.DataFrame, mach: dict, libs: di
             "peak RSS: the largest of any single job, not a sum). CPU / wall near 1: one-thread jobs that had a core "
             "each; well below 1: the jobs waited for a CPU and their wall-clock runtimes are inflated. Per family: wall time per job, mean (min–max); "
             "DAgger collection counts the train-split relabel rounds and the continual-learning blocks.")
-    md = ("# Compute: jobs, wall time, CPU time and peak memory per stage\n\n" + _md_table(head, rows)
-          + "\n\n## Per family (the paper's breakdown)\n\n" + _md_table(fhead, frows)
+    md = ("# Compute: jobs, wall time, CPU time and peak memory per stage\n\n" + md_table(head, rows)
+          + "\n\n## Per family (the paper's breakdown)\n\n" + md_table(fhead, frows)
           + f"\n\n{note}\n\nMachine: {mline}.\n\nLibraries: {lline}.\n")
-    tex = _tex_table(f"Compute per stage. {note} Machine: {mline}. Libraries: {lline}.", head,
-                     [(None, [[_tex_escape(c) for c in r] for r in rows])])
-    fmd = ("# Compute per family (the paper's breakdown)\n\n" + _md_table(fhead, frows)
+    tex = tex_table(f"Compute per stage. {note} Machine: {mline}. Libraries: {lline}.", head,
+                    [(None, [[tex_escape(c) for c in r] for r in rows])])
+    fmd = ("# Compute per family (the paper's breakdown)\n\n" + md_table(fhead, frows)
            + "\n\nWall time per job, mean (min–max). " + note.split(". ", 1)[1] + f"\n\nMachine: {mline}.\n")
-    ftex = _tex_table("Approximate S1 training and DAgger collection time per family (wall time per job, "
-                      f"mean (min–max)). Machine: {mline}.", fhead, [(None, [[_tex_escape(c) for c in r] for r in frows])])
+    ftex = tex_table("Approximate S1 training and DAgger collection time per family (wall time per job, "
+                     f"mean (min–max)). Machine: {mline}.", fhead, [(None, [[tex_escape(c) for c in r] for r in frows])])
     out_dir = Path(out_dir)
-    return _write(out_dir, "compute", md, stages, tex) + _write(out_dir, "compute_families", fmd, fams, ftex)
+    return (write_md_csv_tex(out_dir, "compute", md, stages, tex)
+            + write_md_csv_tex(out_dir, "compute_families", fmd, fams, ftex))
 
 
 def build_compute(bench_dir: str | Path, out_dir: str | Path, cfg: dict, planners: Sequence[str]) -> list[Path]:

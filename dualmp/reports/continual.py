@@ -18,7 +18,8 @@ import pandas as pd
 
 from ..io import write_text
 from ..scenario import read_table
-from .tables import _mean_difference, _md_table, _tex_escape, _tex_table, _write, paired_bootstrap, wilson_interval
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
+from .stats import mean_difference, paired_bootstrap, wilson_interval
 
 PROBE_COLUMNS = ("stage", "instance_id", "family", "teacher", "success", "quality", "runtime_ms", "status")
 
@@ -63,8 +64,8 @@ def table4(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str]) -
             row[st], row[f"{st}_lo"], row[f"{st}_hi"] = 100.0 * k / max(n, 1), 100.0 * lo, 100.0 * hi
             q[st] = float(d.loc[d["success"].astype(bool), "quality"].mean()) if k else float("nan")
         (s_last, q_last), (s_base, q_base) = _stage_arrays(df, stages[-1]), _stage_arrays(df, stages[0])
-        row["delta"], row["delta_lo"], row["delta_hi"] = paired_bootstrap([(s_last, s_base)], _mean_difference)
-        row["delta_q"], row["delta_q_lo"], row["delta_q_hi"] = paired_bootstrap([(q_last, q_base)], _mean_difference)
+        row["delta"], row["delta_lo"], row["delta_hi"] = paired_bootstrap([(s_last, s_base)], mean_difference)
+        row["delta_q"], row["delta_q_lo"], row["delta_q_hi"] = paired_bootstrap([(q_last, q_base)], mean_difference)
         row.update({f"q_{st}": q[st] for st in stages})
         rows.append(row)
     return pd.DataFrame(rows)
@@ -113,7 +114,7 @@ def macro_deltas(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[s
         row = {"teacher": teacher, "families": len(keys)}
         for key, j in (("delta", 0), ("delta_q", 1)):
             groups = [(_stage_arrays(probes[k], stages[-1])[j], _stage_arrays(probes[k], stages[0])[j]) for k in keys]
-            row[key], row[f"{key}_lo"], row[f"{key}_hi"] = paired_bootstrap(groups, _mean_difference)
+            row[key], row[f"{key}_lo"], row[f"{key}_hi"] = paired_bootstrap(groups, mean_difference)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -146,22 +147,22 @@ def write_table4(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path, m
             "points); ΔQ: the change in mean Q of successful S1 rollouts; brackets: 95 % paired bootstrap "
             "intervals (the probe instances resampled once for both stages; Mean rows stratified by family). "
             "Wilson 95 % intervals of each stage's rate in table4.csv.")
-    md = "# Table 4: continual learning\n\n" + _md_table(header, rows + mean_rows) + "\n\n" + note + "\n"
+    md = "# Table 4: continual learning\n\n" + md_table(header, rows + mean_rows) + "\n\n" + note + "\n"
     paths = []
     if teachers is not None and len(teachers):
         trows = [[r["family"], _ci(r, "delta", 1), _ci(r, "delta_q", 3)] for r in teachers.to_dict("records")]
         a, b = teachers["first"].iloc[0].upper(), teachers["second"].iloc[0].upper()
         md += (f"\n## Does continual learning help the {a}-taught S1 more than the {b}-taught?\n\n"
-               + _md_table(["Family", f"Δ success {a} − {b} (pp)", f"ΔQ {a} − {b}"], trows)
+               + md_table(["Family", f"Δ success {a} − {b} (pp)", f"ΔQ {a} − {b}"], trows)
                + f"\n\n({a} Δ) − ({b} Δ), with one paired resample of the probe instances both teachers' S1 ran "
                "on (macro: families resampled independently); an interval that excludes 0 says the teachers "
                "differ.\n")
         p = out_dir / "table4_teachers.csv"
         write_text(p, teachers.to_csv(index=False))
         paths.append(p)
-    tex = _tex_table("Continual learning: " + note, header,
-                     [(None, [[_tex_escape(c) for c in r] for r in rows]), (None, mean_rows)])
-    return _write(out_dir, "table4", md, t4, tex) + paths
+    tex = tex_table("Continual learning: " + note, header,
+                    [(None, [[tex_escape(c) for c in r] for r in rows]), (None, mean_rows)])
+    return write_md_csv_tex(out_dir, "table4", md, t4, tex) + paths
 
 
 def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path) -> list[Path]:

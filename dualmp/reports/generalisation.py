@@ -6,7 +6,7 @@ One table row per (teacher, train family, eval family): NN success, the dual
 arm's and the guarded dual arm's success and mean runtime, the reference's,
 and each dual arm's runtime over the reference's on the same instances.
 
-Intervals (95 %, ``reports.tables``): Wilson for a success rate; percentile
+Intervals (95 %, ``reports.stats``): Wilson for a success rate; percentile
 bootstrap for a mean runtime; a paired bootstrap over instances for a
 runtime ratio (both arms resampled with one set of instance indices), and for
 the summary rows (macro over eval families) the same, stratified by family.
@@ -25,7 +25,9 @@ import pandas as pd  # noqa: E402
 
 from ..generalise import ARMS, GENERALIST  # noqa: E402
 from ..io import write_csv, write_text  # noqa: E402
-from .tables import CI_NOTE, Cell, _bool, _boot_cell, _rate_cell, _ratio_of_means, paired_bootstrap  # noqa: E402
+from .cells import CI_NOTE, Cell, boot_cell, rate_cell  # noqa: E402
+from .load import as_bool  # noqa: E402
+from .stats import paired_bootstrap, ratio_of_means  # noqa: E402
 
 TARGET = 1.1  # the bound on the dual arm's mean runtime over S2 alone's
 
@@ -48,13 +50,13 @@ def matrix(rows: pd.DataFrame) -> pd.DataFrame:
         rec: dict = {"teacher": teacher, "train_family": src, "eval_family": fam, "n": n,
                      "ood_skip_pct": 100.0 * float(np.mean(arm["DMP-guard"]["error"].fillna("").str.contains(
                          "S1 skipped: OOD", regex=False)))}
-        cells = {"nn_success_pct": _rate_cell(int(_bool(arm["NN"]["success"]).sum()), n, 100.0, 1)}
+        cells = {"nn_success_pct": rate_cell(int(as_bool(arm["NN"]["success"]).sum()), n, 100.0, 1)}
         for key, df in (("dmp", arm["DMP"]), ("guard", arm["DMP-guard"]), ("ref", ref)):
-            cells[f"{key}_success_pct"] = _rate_cell(int(_bool(df["success"]).sum()), n, 100.0, 1)
-            cells[f"{key}_runtime_ms"] = _boot_cell(df["runtime_ms"].to_numpy(float), "mean", None)
+            cells[f"{key}_success_pct"] = rate_cell(int(as_bool(df["success"]).sum()), n, 100.0, 1)
+            cells[f"{key}_runtime_ms"] = boot_cell(df["runtime_ms"].to_numpy(float), "mean", None)
         for key in ("dmp", "guard"):
             a, b = arm["DMP" if key == "dmp" else "DMP-guard"]["runtime_ms"].to_numpy(float), ref["runtime_ms"].to_numpy(float)
-            cells[f"{key}_ratio"] = Cell(*paired_bootstrap([[a, b]], _ratio_of_means), 2)
+            cells[f"{key}_ratio"] = Cell(*paired_bootstrap([[a, b]], ratio_of_means), 2)
         for k, c in cells.items():
             rec[k], rec[f"{k}_lo"], rec[f"{k}_hi"], rec[f"_{k}"] = c.value, c.lo, c.hi, c
         out.append(rec)
@@ -74,7 +76,7 @@ def summary(rows: pd.DataFrame) -> pd.DataFrame:
                 groups[a].append([_arm(gf, a, ids)["runtime_ms"].to_numpy(float), ref])
         rec = {"teacher": teacher, "train_family": src}
         for a, key in (("DMP", "dmp"), ("DMP-guard", "guard")):
-            c = Cell(*paired_bootstrap(groups[a], _ratio_of_means), 2)
+            c = Cell(*paired_bootstrap(groups[a], ratio_of_means), 2)
             rec[f"{key}_ratio"], rec[f"{key}_ratio_lo"], rec[f"{key}_ratio_hi"], rec[f"_{key}_ratio"] = c.value, c.lo, c.hi, c
         out.append(rec)
     return pd.DataFrame(out)

@@ -19,7 +19,7 @@ from typing import Mapping
 
 import pandas as pd
 
-from .tables import _md_table, _tex_escape, _tex_table, _write
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 
 # typed from the paper (Dual Process Motion Planning, appendix tables appendix_s1 / appendix_experiment_settings)
 PAPER_S1 = {
@@ -138,10 +138,10 @@ def settings_rows(cfg: Mapping, base: Mapping, dagger: Mapping | None, continual
 
 def _write_rows(rows: list[tuple[str, str, str]], stem: str, title: str, caption: str, out_dir: Path) -> list[Path]:
     header = ["Description", "Ours (this run)", "Paper"]
-    md = f"# {title}\n\n" + _md_table(header, [list(r) for r in rows]) + f"\n\n{caption}\n"
-    tex = _tex_table(f"{title}. {caption}", header, [(None, [[_tex_escape(c) for c in r] for r in rows])])
+    md = f"# {title}\n\n" + md_table(header, [list(r) for r in rows]) + f"\n\n{caption}\n"
+    tex = tex_table(f"{title}. {caption}", header, [(None, [[tex_escape(c) for c in r] for r in rows])])
     df = pd.DataFrame(rows, columns=["description", "ours", "paper"])
-    return _write(Path(out_dir), stem, md, df, tex)
+    return write_md_csv_tex(Path(out_dir), stem, md, df, tex)
 
 
 def build_hyper(cfg: Mapping, base_ckpt: str | Path, out_dir: str | Path, dagger_ckpt: str | Path | None = None,

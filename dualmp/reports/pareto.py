@@ -3,7 +3,7 @@
 One point per configuration of the registry, from the result files the tables
 read (``{results_dir}/{family}/{planner}.parquet``): the family-averaged mean
 runtime and mean Q (over successes), as Table 2 averages, with 95 %
-family-stratified bootstrap intervals (``tables.macro_bootstrap_ci``).  The
+family-stratified bootstrap intervals (``stats.macro_bootstrap_ci``).  The
 Pareto front is the set no other configuration beats on both axes (faster *and*
 better); configurations that differ only in the MC's quality threshold are one
 τ sweep and are joined by a line in τ order.  What the dual process buys is
@@ -25,7 +25,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ..configurations import Configuration, shared_count  # noqa: E402
-from .tables import _q, load_results, macro_bootstrap_ci, macro_point, write_text  # noqa: E402
+from ..io import write_text  # noqa: E402
+from .load import load_results, success_values  # noqa: E402
+from .stats import macro_bootstrap_ci, macro_point  # noqa: E402
 
 PARETO_COLUMNS = ("planner", "label", "kind", "s2", "sweep", "tau", "success_pct", "rt_mean_ms", "rt_mean_ms_lo",
                   "rt_mean_ms_hi", "q_mean", "q_mean_lo", "q_mean_hi", "on_front", "on_s2_front", "families",
@@ -69,7 +71,7 @@ def pareto_table(results_dir: str | Path, families: Sequence[str], reg: Mapping[
     rows = []
     for n in names:
         rt = [res[f][n]["runtime_ms"].to_numpy(float) for f in families]
-        qs = [_q(res[f][n]) for f in families]
+        qs = [success_values(res[f][n]) for f in families]
         ok = [res[f][n]["success"].to_numpy(float) for f in families]
         sweep = ""
         if counts[keys[n]] > 1:  # a τ sweep: named after its first member

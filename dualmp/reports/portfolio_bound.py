@@ -26,7 +26,9 @@ import numpy as np
 import pandas as pd
 
 from ..io import write_csv, write_text
-from .tables import _md_table, load_results, paired_bootstrap
+from .load import load_results
+from .render import md_table
+from .stats import paired_bootstrap
 
 ARMS = ("DMP-CBF", "DMP-MPC", "DMP-Portfolio")
 PLANNERS = (*ARMS, "MPC")
@@ -102,7 +104,7 @@ def write_portfolio_bound(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
           "10 % of the faster. The oracle knows each instance's outcomes: DMP-CBF where it succeeds, else MPC "
           "alone's call where that succeeds, else no S2 call (`dualmp.reports.portfolio_bound`). 'faster': the "
           "smaller mean runtime of DMP-CBF and DMP-MPC. Intervals: paired bootstrap over instances, stratified "
-          "by family.\n\n" + _md_table(head, body) + "\n")
+          "by family.\n\n" + md_table(head, body) + "\n")
     md_path, csv_path = out / "portfolio_bound.md", out / "portfolio_bound.csv"
     write_text(md_path, md)
     write_csv(df, csv_path)

@@ -4,8 +4,8 @@ Why: Q is a geometric mean, and which of its three terms pulls a planner down
 (for S1: η_clear) is the interesting part; it used to be typed into
 docs/results.md by hand.  Means are over the *successful* rollouts (Q and its
 terms are NaN for failures), with the 95 % percentile-bootstrap intervals of
-``tables.bootstrap_ci``; the "Macro" rows average the per-family means with the
-stratified ``tables.macro_bootstrap_ci``, the same averaging as Table 2.
+``stats.bootstrap_ci``; the "Macro" rows average the per-family means with the
+stratified ``stats.macro_bootstrap_ci``, the same averaging as Table 2.
 """
 from __future__ import annotations
 
@@ -15,8 +15,10 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from .tables import (CI_NOTE, Cell, _md_table, _tex_escape, _tex_table, _write, bootstrap_ci, load_results,
-                     macro_bootstrap_ci, macro_point, point)
+from .cells import CI_NOTE, Cell
+from .load import load_results
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
+from .stats import bootstrap_ci, macro_bootstrap_ci, macro_point, point
 
 COMPONENTS = (("eta_path", "η_path"), ("eta_smooth", "η_smooth"), ("eta_clear", "η_clear"), ("quality", "Q"))
 MACRO = "Macro"
@@ -63,13 +65,13 @@ def write_qcomponents(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
         rows = [[str(pl), str(r["family"]), f"{int(r['n_success'])}/{int(r['n'])}",
                  *[_cell(r, c) for c, _ in COMPONENTS]] for _, r in g.iterrows()]
         md_rows += [r[:3] + [c.md() for c in r[3:]] for r in rows]
-        tex_blocks.append((None, [[_tex_escape(x) for x in r[:3]] + [c.tex() for c in r[3:]] for r in rows]))
+        tex_blocks.append((None, [[tex_escape(x) for x in r[:3]] + [c.tex() for c in r[3:]] for r in rows]))
     note = ("Means over successful rollouts only (Q and its terms are undefined for a failure); "
             f"'{MACRO}': the mean of the per-family means, as in Table 2. Q = (η_path · η_smooth · η_clear)^(1/3) "
             "per rollout, so the mean Q is not the geometric mean of the mean terms. " + CI_NOTE)
-    md = ("# Quality components per planner and family\n\n" + _md_table(header, md_rows) + "\n\n" + note + "\n")
-    tex = _tex_table("Mean quality components of successful rollouts (95 % CI in brackets).", header, tex_blocks)
-    return _write(Path(out_dir), "qcomponents", md, df, tex)
+    md = ("# Quality components per planner and family\n\n" + md_table(header, md_rows) + "\n\n" + note + "\n")
+    tex = tex_table("Mean quality components of successful rollouts (95 % CI in brackets).", header, tex_blocks)
+    return write_md_csv_tex(Path(out_dir), "qcomponents", md, df, tex)
 
 
 def build_qcomponents(results_dir: str | Path, out_dir: str | Path, families: Sequence[str],

@@ -15,7 +15,7 @@ import pandas as pd
 
 from ..configurations import Configuration, PortfolioSpec
 from ..io import write_text
-from .tables import _md_table, _tex_escape, _tex_table, _write
+from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 
 
 def describe(c: Configuration) -> dict[str, str]:
@@ -53,15 +53,15 @@ def write_table1(reg: dict[str, Configuration], out_dir: Path) -> list[Path]:
     for n, c in reg.items():
         d = describe(c)
         rows.append([c.label, d["System-1"], d["System-2"], d["Controller"], c.compare or "—", c.settings_hash])
-    md = ("# Table 1: planner configurations\n\n" + _md_table(header, rows)
+    md = ("# Table 1: planner configurations\n\n" + md_table(header, rows)
           + "\n\nFrom the configuration registry of the run (`configurations:` in the config). Paper row: the "
           "row of the paper's Tables 2, 3 and 5 each configuration is compared with. Settings hash: the "
           "`config_hash` column of every result row it produced; `configurations.json` holds the complete "
           "resolved settings.\n")
     csv = pd.DataFrame([{"name": n, "label": c.label, **describe(c), "compare": c.compare or "",
                          "config_hash": c.settings_hash} for n, c in reg.items()])
-    tex = _tex_table("Planner configurations.", header, [(None, [[_tex_escape(v) for v in r] for r in rows])])
-    paths = _write(out_dir, "table1", md, csv, tex)
+    tex = tex_table("Planner configurations.", header, [(None, [[tex_escape(v) for v in r] for r in rows])])
+    paths = write_md_csv_tex(out_dir, "table1", md, csv, tex)
     p = out_dir / "configurations.json"
     write_text(p, json.dumps({n: {"label": c.label, "compare": c.compare, "config_hash": c.settings_hash,
                                   **c.settings()} for n, c in reg.items()}, indent=1, sort_keys=False) + "\n")
