@@ -18,6 +18,7 @@ import pandas as pd
 
 from ..io import write_text
 from ..scenario import read_table
+from .load import success_values
 from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 from .stats import mean_difference, paired_bootstrap, wilson_interval
 
@@ -44,8 +45,7 @@ def probe_frame(stage_files: dict[str, str | Path], family: str, teacher: str) -
 def _stage_arrays(df: pd.DataFrame, stage: str) -> tuple[np.ndarray, np.ndarray]:
     """Success (%) and Q of successes (NaN elsewhere) per probe instance, in instance order."""
     d = df[df["stage"] == stage].sort_values("instance_id")
-    ok = d["success"].astype(bool).to_numpy()
-    return 100.0 * ok, np.where(ok, d["quality"].to_numpy(float), np.nan)
+    return 100.0 * d["success"].astype(bool).to_numpy(), success_values(d)
 
 
 def table4(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str]) -> pd.DataFrame:

@@ -27,6 +27,7 @@ from ..generalise import ARMS, GENERALIST  # noqa: E402
 from ..io import write_csv, write_text  # noqa: E402
 from .cells import CI_NOTE, Cell, boot_cell, rate_cell  # noqa: E402
 from .load import as_bool  # noqa: E402
+from .render import md_table  # noqa: E402
 from .stats import paired_bootstrap, ratio_of_means  # noqa: E402
 
 TARGET = 1.1  # the issue's bound on the dual arm's mean runtime over S2 alone's
@@ -89,19 +90,17 @@ def _md(m: pd.DataFrame, s: pd.DataFrame, labels: dict[str, str], eval_count: in
             f"{labels['ref']} success %", f"{labels['ref']} mean ms"]
     keys = ["nn_success_pct", "dmp_success_pct", "dmp_runtime_ms", "dmp_ratio", "guard_success_pct",
             "guard_runtime_ms", "guard_ratio"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for d in m.to_dict("records"):
-        cells = [d[f"_{k}"].md() for k in keys]
-        lines.append("| " + " | ".join([d["teacher"], d["train_family"], d["eval_family"], str(d["n"]), *cells,
-                                        f"{d['ood_skip_pct']:.0f}", d["_ref_success_pct"].md(),
-                                        d["_ref_runtime_ms"].md()]) + " |")
-    sl = [f"| teacher | S1 trained on | {labels['dual']} / {labels['ref']} (macro) | guarded / {labels['ref']} "
-          f"(macro) | pairs with guarded ratio <= {TARGET} |", "|---|---|---|---|---|"]
+    rows = [[d["teacher"], d["train_family"], d["eval_family"], str(d["n"]), *[d[f"_{k}"].md() for k in keys],
+             f"{d['ood_skip_pct']:.0f}", d["_ref_success_pct"].md(), d["_ref_runtime_ms"].md()]
+            for d in m.to_dict("records")]
+    per_s1 = []
     for d in s.to_dict("records"):
         sub = m[(m["teacher"] == d["teacher"]) & (m["train_family"] == d["train_family"])]
         ok = int((sub["guard_ratio"] <= TARGET).sum())
-        sl.append(f"| {d['teacher']} | {d['train_family']} | {d['_dmp_ratio'].md()} | "
-                  f"{d['_guard_ratio'].md()} | {ok} / {len(sub)} |")
+        per_s1.append([d["teacher"], d["train_family"], d["_dmp_ratio"].md(), d["_guard_ratio"].md(),
+                       f"{ok} / {len(sub)}"])
+    s1_head = ["teacher", "S1 trained on", f"{labels['dual']} / {labels['ref']} (macro)",
+               f"guarded / {labels['ref']} (macro)", f"pairs with guarded ratio <= {TARGET}"]
     return "\n".join([
         f"# Generalisation matrix: S1 trained on one family, run on another (first {eval_count} eval "
         "instances per family)", "",
@@ -111,7 +110,7 @@ def _md(m: pd.DataFrame, s: pd.DataFrame, labels: dict[str, str], eval_count: in
         f"instances, run beside the others instance by instance. Ratios: mean runtime over {labels['ref']}'s, "
         "paired bootstrap over instances "
         f"(macro rows: stratified by family). Target: <= {TARGET}.", "",
-        *lines, "", "## Per S1", "", *sl, "", CI_NOTE, ""])
+        md_table(head, rows), "", "## Per S1", "", md_table(s1_head, per_s1), "", CI_NOTE, ""])
 
 
 def heatmap(m: pd.DataFrame, path: str | Path, labels: dict[str, str]) -> list[Path]:

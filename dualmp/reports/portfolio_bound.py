@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ..io import write_csv, write_text
+from .cells import Cell
 from .load import load_results
 from .render import md_table
 from .stats import paired_bootstrap
@@ -97,8 +98,9 @@ def write_portfolio_bound(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
         body.append([d["family"], str(d["n"]),
                      " / ".join(f"{d[f'{a}_success_pct']:.1f}" for a in (*ARMS, "oracle")),
                      " / ".join(f"{d[f'{a}_rt_mean_ms']:.0f}" for a in (*ARMS, "oracle")),
-                     *(f"{d[f'{k}_x_faster']:.2f} [{d[f'{k}_x_lo']:.2f}, {d[f'{k}_x_hi']:.2f}]"
-                       for k in ("portfolio", "oracle")), str(d["mpc_calls_needed"])])
+                     *(Cell(d[f"{k}_x_faster"], d[f"{k}_x_lo"], d[f"{k}_x_hi"], 2).md()
+                       for k in ("portfolio", "oracle")),
+                     str(d["mpc_calls_needed"])])
     md = ("# The portfolio MC against an oracle over the same parts\n\n"
           "Target (issue 13): success >= the better of DMP-CBF and DMP-MPC in every family, mean runtime within "
           "10 % of the faster. The oracle knows each instance's outcomes: DMP-CBF where it succeeds, else MPC "

@@ -12,20 +12,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 import pandas as pd
 
 from .cells import CI_NOTE, Cell
-from .load import load_results
+from .load import load_results, success_values
 from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 from .stats import bootstrap_ci, macro_bootstrap_ci, macro_point, point
 
 COMPONENTS = (("eta_path", "η_path"), ("eta_smooth", "η_smooth"), ("eta_clear", "η_clear"), ("quality", "Q"))
 MACRO = "Macro"
-
-
-def _success_values(df: pd.DataFrame, col: str) -> np.ndarray:
-    return np.where(df["success"].to_numpy(bool), df[col].to_numpy(float), np.nan)
 
 
 def qcomponents(res: dict[str, dict[str, pd.DataFrame]], planners: Sequence[str]) -> pd.DataFrame:
@@ -38,14 +33,14 @@ def qcomponents(res: dict[str, dict[str, pd.DataFrame]], planners: Sequence[str]
             d = res[fam][pl]
             row = {"planner": pl, "family": fam, "n": len(d), "n_success": int(d["success"].sum())}
             for col, _ in COMPONENTS:
-                v = _success_values(d, col)
+                v = success_values(d, col)
                 lo, hi = bootstrap_ci(v, "mean")
                 row[col], row[f"{col}_lo"], row[f"{col}_hi"] = point(v, "mean"), lo, hi
             rows.append(row)
         row = {"planner": pl, "family": MACRO, "n": sum(len(res[f][pl]) for f in fams),
                "n_success": int(sum(res[f][pl]["success"].sum() for f in fams))}
         for col, _ in COMPONENTS:
-            groups = [_success_values(res[f][pl], col) for f in fams]
+            groups = [success_values(res[f][pl], col) for f in fams]
             lo, hi = macro_bootstrap_ci(groups, "mean")
             row[col], row[f"{col}_lo"], row[f"{col}_hi"] = macro_point(groups, "mean"), lo, hi
         rows.append(row)
