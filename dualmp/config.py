@@ -1,11 +1,20 @@
-"""Loading and validating the workflow config; errors name the offending key."""
+"""Loading and validating the workflow config; errors name the offending key.
+
+The packaged config (``dualmp/defaults/config.yaml``, the repository's
+config/config.yaml) and its schema hold every setting's default: a setting
+the config lists has its default there, any other its schema ``default``.
+``defaults()`` gives both merged, so a planner built from Python without a
+config gets the same settings as one built from the shipped config.
+"""
 from __future__ import annotations
 
 import copy
+import functools
 import json
+from dataclasses import fields
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import yaml
 
@@ -14,9 +23,14 @@ class ConfigError(ValueError):
     """A config that does not match the schema; the message names the key."""
 
 
-def schema() -> dict:
+@functools.cache
+def _schema() -> dict:
     text = resources.files("dualmp").joinpath("schemas/config.schema.yaml").read_text()
     return yaml.safe_load(text)
+
+
+def schema() -> dict:
+    return copy.deepcopy(_schema())
 
 
 def merge(base: dict, over: dict) -> dict:
@@ -41,15 +55,32 @@ def problems(cfg: dict) -> list[str]:
     """One line per schema violation, naming the key (dotted path) and, for an
     unknown key, its closest valid spelling.  The workflow's DAG-build check
     (workflow/rules/config.smk) calls this too."""
-    import difflib
+    return _lines(_validator(""), cfg, _schema(), "")
 
+
+@functools.cache
+def _validator(where: str):
+    """A validator of the whole config (``where`` empty) or of its section at the dotted
+    path ``where`` (the section's schema, with the definitions its $refs point to)."""
     import jsonschema
 
-    root = schema()
+    node = _node(where)
+    return jsonschema.Draft202012Validator(node if not where else {"definitions": _schema()["definitions"], **node})
+
+
+def _node(where: str) -> dict:
+    node = _schema()
+    for part in filter(None, where.split(".")):
+        node = node["properties"][part]
+    return node
+
+
+def _lines(validator, instance: Any, root: dict, prefix: str) -> list[str]:
+    import difflib
+
     lines = []
-    validator = jsonschema.Draft202012Validator(root)
-    for err in sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path]):
-        path = ".".join(str(p) for p in err.absolute_path)
+    for err in sorted(validator.iter_errors(instance), key=lambda e: [str(p) for p in e.absolute_path]):
+        path = ".".join(str(p) for p in ([prefix] if prefix else []) + list(err.absolute_path))
         if err.validator == "additionalProperties":
             allowed = _allowed_keys(err.schema, root)
             for extra in sorted(set(err.instance) - set(allowed)):
@@ -64,6 +95,60 @@ def problems(cfg: dict) -> list[str]:
         else:
             lines.append(f"key '{path or '<top level>'}': {err.message}")
     return lines
+
+
+def check_section(where: str, values: Mapping) -> None:
+    """ValueError naming every key of the section at ``where`` (e.g. ``dual``) whose value
+    the schema rejects: the settings dataclasses check their values here, so a value is
+    checked by one rule, whether it comes from a config file or from Python."""
+    lines = _lines(_validator(where), dict(values), _validator(where).schema, where)
+    if lines:
+        raise ValueError("; ".join(lines))
+
+
+def _fill_defaults(cfg: dict, node: dict) -> None:
+    """Set the schema's ``default`` of every key ``cfg`` leaves out (in the sections it has)."""
+    for key, sub in node.get("properties", {}).items():
+        if key not in cfg and "default" in sub:
+            cfg[key] = copy.deepcopy(sub["default"])
+        elif isinstance(cfg.get(key), dict):
+            _fill_defaults(cfg[key], sub)
+
+
+@functools.cache
+def _defaults() -> dict:
+    cfg = yaml.safe_load(resources.files("dualmp").joinpath("defaults/config.yaml").read_text())
+    _fill_defaults(cfg, _schema())
+    return validate(cfg, where="the packaged config (dualmp/defaults/config.yaml)")
+
+
+def defaults(where: str = "") -> Any:
+    """The packaged config with the schema's defaults filled in, or its section at the
+    dotted path ``where`` (e.g. ``s1.planner``); a copy, free to change."""
+    node = _defaults()
+    for part in filter(None, where.split(".")):
+        node = node[part]
+    return copy.deepcopy(node)
+
+
+def settings(cls, where: str, *layers: Mapping | None, **overrides: Any):
+    """The settings dataclass ``cls`` of the config section ``where``: its defaults
+    (``defaults(where)``), then each layer (a config's section, a registry entry's
+    overrides) and ``overrides`` over them.  A key that is not a field is named."""
+    values = defaults(where)
+    for layer in (*layers, overrides):
+        check_keys(cls, where, layer or {})
+        values.update(copy.deepcopy(dict(layer or {})))
+    return cls(**{f.name: values[f.name] for f in fields(cls)})
+
+
+def check_keys(cls, where: str, values: Mapping) -> None:
+    """ValueError naming the first key of ``values`` that is not a field of ``cls``."""
+    known = sorted(f.name for f in fields(cls))
+    bad = sorted(set(values) - set(known))
+    if bad:
+        raise ValueError(f"config key '{where}.{bad[0]}' is not a setting of {cls.__name__} "
+                         f"(known: {', '.join(known)})")
 
 
 def validate(cfg: Any, where: str = "config") -> dict:

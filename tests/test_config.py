@@ -82,6 +82,29 @@ def test_schema_lists_exactly_the_settings_the_code_takes():
     assert names(DaggerSettings) | {"epochs", "lr", "blocks", "seed"} == _props("continual")
 
 
+def test_the_packaged_config_is_the_repositorys(root):
+    from importlib import resources
+
+    packaged = resources.files("dualmp").joinpath("defaults/config.yaml").read_text()
+    assert packaged == (root / "config/config.yaml").read_text()
+
+
+def test_each_default_has_one_home(paper_cfg):
+    """A setting's default is its value in config/config.yaml or, for one the config
+    does not list, its schema ``default``: never both, so they cannot disagree."""
+    both = []
+
+    def walk(cfg, node, where):
+        for key, sub in node.get("properties", {}).items():
+            if "default" in sub and key in cfg:
+                both.append(f"{where}{key}")
+            if isinstance(cfg.get(key), dict):
+                walk(cfg[key], sub, f"{where}{key}.")
+
+    walk(paper_cfg, cfgmod.schema(), "")
+    assert both == []
+
+
 def test_every_object_in_the_schema_is_closed():
     """additionalProperties: false at every level, so no misspelt key slips through."""
     root = cfgmod.schema()

@@ -5,7 +5,11 @@ description: >-
   object lists its keys (additionalProperties: false), so a misspelt key fails
   at DAG build, named with its closest valid spelling.  The solver and
   training sections list the fields of the dataclasses they configure
-  (tests/test_config.py keeps them in step).
+  (tests/test_config.py keeps them in step).  The S1 planner options and the
+  MC settings have their defaults here (`default`) where config/config.yaml
+  does not list them, and their value checks here only: the dataclasses
+  (dualmp.planners.s1_options.S1Options, dualmp.planners.dual.DualSettings)
+  check themselves against these sections.
 type: object
 additionalProperties: false
 definitions:
@@ -273,14 +277,14 @@ properties:
       planner:
         type: object
         additionalProperties: false
-        description: "run-time options of dualmp.planners.neural.NeuralPlanner (dualmp.solve.S1_PLANNER_KEYS)"
+        description: "run-time options of dualmp.planners.neural.NeuralPlanner (dualmp.planners.s1_options.S1Options)"
         properties:
           capture_radius: {type: number, minimum: 0}
-          escape: {type: boolean}
-          progress_window: {type: [integer, "null"], minimum: 1}
-          progress_distance: {type: number, minimum: 0}
-          comfort_margin: {type: number, minimum: 0}
-          comfort_patience: {type: [integer, "null"], minimum: 0}
+          escape: {type: boolean, default: true}
+          progress_window: {type: [integer, "null"], minimum: 1, default: null}
+          progress_distance: {type: number, minimum: 0, default: 0.25}
+          comfort_margin: {type: number, minimum: 0, default: 0.0}
+          comfort_patience: {type: [integer, "null"], minimum: 0, default: null}
       dagger:
         type: object
         additionalProperties: false
@@ -365,7 +369,7 @@ properties:
     properties:
       shards: {type: integer, minimum: 1}
       # one job per family solving every configuration in turn (needs shards: 1)
-      per_family: {type: boolean, default: false}
+      per_family: {type: boolean}
   configurations:
     type: object
     minProperties: 1
@@ -417,22 +421,23 @@ properties:
       max_repairs: {type: integer, minimum: 0}
       repair_budget: {type: number, exclusiveMinimum: 0}
       monitor_first: {type: boolean}
-      first_window: {type: integer, minimum: 0}
+      first_window: {type: integer, minimum: 0, default: 0}
       deadline_pace: {type: number, minimum: 0}
       deadline_share: {type: number, minimum: 0, maximum: 1}
-      warm_confidence: {type: number, minimum: 0}
-      path_floor: {type: number, minimum: 0, exclusiveMaximum: 1}
-      quality_threshold: {type: number, minimum: 0, maximum: 1}
+      warm_confidence: {type: number, minimum: 0, default: 0.0}
+      path_floor: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.0}
+      quality_threshold: {type: number, minimum: 0, maximum: 1, default: 0.0}
       family_thresholds:
         type: object
         additionalProperties: false
         description: "family -> quality threshold, over quality_threshold"
+        default: {}
         properties: {LS: {$ref: "#/definitions/tau"}, DC: {$ref: "#/definitions/tau"}, SW: {$ref: "#/definitions/tau"},
                      MB: {$ref: "#/definitions/tau"}, LSM: {$ref: "#/definitions/tau"}, BT: {$ref: "#/definitions/tau"}}
-      clearance_floor: {type: number, minimum: 0}
-      quality_action: {enum: [escalate, polish]}
-      polish_gap: {type: number, exclusiveMinimum: 0}
-      polish_lead: {type: integer, minimum: 0}
-      polish_extra: {type: integer, minimum: 1}
-      polish_steps: {type: integer, minimum: 1}
-      ood_threshold: {type: number, minimum: 0}
+      clearance_floor: {type: number, minimum: 0, default: 0.0}
+      quality_action: {enum: [escalate, polish], default: escalate}
+      polish_gap: {type: number, exclusiveMinimum: 0, default: 0.2}
+      polish_lead: {type: integer, minimum: 0, default: 5}
+      polish_extra: {type: integer, minimum: 1, default: 30}
+      polish_steps: {type: integer, minimum: 1, default: 200}
+      ood_threshold: {type: number, minimum: 0, default: 0.0}
