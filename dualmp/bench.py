@@ -17,7 +17,7 @@ import pandas as pd
 
 from .scenario import read_instances
 from .rollout import solve_one
-from .solve import make_planner
+from .configurations import make_planner
 from .metrics import verify
 
 # Paper Table 3 (success %, mean planning ms) for the S2 rows.

@@ -120,7 +120,7 @@ def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | Non
     config's registry ``reg``, else one of the single systems (NN, CBF, MPC) with the
     config's default settings (the bootstrap teachers and the continual-learning probes).
     Returns (planner, settings hash)."""
-    from .solve import make_planner
+    from .configurations import make_planner
 
     try:
         if name in reg:
@@ -415,7 +415,7 @@ def cmd_dagger(a: argparse.Namespace) -> None:
 
     set_threads(a.threads)
     from .learning.dagger import DaggerSettings, collect
-    from .solve import make_planner
+    from .configurations import make_planner
 
     cfg = cfgmod.load(a.config)
     timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))

@@ -48,7 +48,7 @@ class ConfigurationError(ValueError):
 class S1Spec:
     teacher: str
     stage: str
-    planner: dict = field(default_factory=dict)  # resolved NeuralPlanner options
+    planner: dict = field(default_factory=dict)  # resolved S1Options fields
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,6 @@ class S2Spec:
         return S2_PLANNERS[self.planner]
 
     def build(self) -> Any:
-        from .solve import make_planner
-
         return make_planner(self.name, {"s2": {self.planner: dict(self.settings)}})
 
 
@@ -84,7 +82,12 @@ class PortfolioSpec:
 class MCSpec:
     mode: str
     warm: bool
-    settings: dict = field(default_factory=dict)  # resolved DualSettings fields
+    settings: dict = field(default_factory=dict)  # resolved DualSettings fields (but OFF_BY_DEFAULT ones)
+
+    def dual_settings(self) -> Any:
+        from .planners.dual import DualSettings
+
+        return DualSettings.from_config(self.settings)
 
 
 @dataclass(frozen=True)
@@ -136,14 +139,12 @@ class Configuration:
         """The same configuration with some S1 planner options changed (benchmarks of filter variants)."""
         if self.s1 is None:
             raise ConfigurationError(f"configuration {self.name!r} has no System-1 to override")
-        return replace(self, s1=replace(self.s1, planner=_s1_options(self.name, {**self.s1.planner, **options})))
+        return replace(self, s1=replace(self.s1, planner=_s1_options(self.name, self.s1.planner, options)))
 
     def build(self, model: Any = None, portfolio: Any = None) -> Any:
         """The planner: NeuralPlanner, CBFPlanner / MPCPlanner, or DualPlanner over both.
         ``model`` is the S1 checkpoint (a path, or a dict teacher -> path); ``portfolio``
         the portfolio model table (a path) of a configuration with a portfolio of S2s."""
-        from .solve import make_planner
-
         s1 = s2 = None
         if isinstance(self.s2, PortfolioSpec):
             return self._build_portfolio(model, portfolio)
@@ -153,15 +154,17 @@ class Configuration:
                 raise ValueError(f"configuration {self.name} needs an S1 checkpoint taught by "
                                  f"{self.s1.teacher.upper()} (stage {self.s1.stage}), e.g. "
                                  f"--model {self.model_path('FAMILY')}")
-            s1 = make_planner("NN", {"s1": {"planner": dict(self.s1.planner)}}, str(path))
+            from .planners.neural import NeuralPlanner
+            from .planners.s1_options import S1Options
+
+            s1 = NeuralPlanner(str(path), S1Options(**self.s1.planner))
         if self.s2 is not None:
             s2 = self.s2.build()
         if self.mc is None:
             return s1 if s1 is not None else s2
         from .planners.dual import DualPlanner
 
-        return DualPlanner(s1, s2, mode=self.mc.mode, warm=self.mc.warm, name=self.name, **self.mc.settings)
-
+        return DualPlanner(s1, s2, self.mc.dual_settings(), mode=self.mc.mode, warm=self.mc.warm, name=self.name)
 
     def _build_portfolio(self, model: Any, table: Any) -> Any:
         from .planners.dual import DualPlanner
@@ -178,8 +181,8 @@ class Configuration:
             raise ValueError(f"portfolio model table {table} has no results of {', '.join(missing)}")
         solvers = {s.planner: S2Spec.build(s) for s in self.s2.solvers}
         s1 = replace(self, s2=None, mc=None).build(model)
-        return DualPlanner(s1, None, mode=self.mc.mode, warm=self.mc.warm, name=self.name,
-                           portfolio=Portfolio(solvers, fitted, opts), **self.mc.settings)
+        return DualPlanner(s1, None, self.mc.dual_settings(), mode=self.mc.mode, warm=self.mc.warm, name=self.name,
+                           portfolio=Portfolio(solvers, fitted, opts))
 
 
 # ---------------------------------------------------------------- resolving the config
@@ -195,29 +198,39 @@ def _unknown(name: str, where: str, got: Mapping, known: set) -> None:
         raise _fail(name, f"{where}{bad[0]}", f"unknown field{hint} (known: {', '.join(sorted(known))})")
 
 
-def _dual_settings(name: str, values: Mapping) -> dict:
-    from .planners.dual import OFF_BY_DEFAULT, DualSettings
+def _dual_settings(name: str, *layers: Mapping) -> dict:
+    """The MC settings over the defaults, complete but for the OFF_BY_DEFAULT fields at their
+    default; checked (``DualSettings``: the schema's ranges and its combination rules)."""
+    from .config import defaults
+    from .planners.dual import OFF_BY_DEFAULT, SECTION, DualSettings
 
     known = {f.name for f in fields(DualSettings)}
-    _unknown(name, "mc.", values, known | _MC_KEYS)
-    full = asdict(DualSettings(**{k: v for k, v in values.items() if k in known}))
-    return {k: v for k, v in full.items() if not (k in OFF_BY_DEFAULT and v == OFF_BY_DEFAULT[k])}
+    for values in layers:
+        _unknown(name, "mc.", values, known | _MC_KEYS)
+    try:
+        full = asdict(DualSettings.from_config(*({k: v for k, v in values.items() if k in known} for values in layers)))
+    except ValueError as exc:
+        raise _fail(name, "mc", str(exc)) from None
+    off = {k: defaults(SECTION)[k] for k in OFF_BY_DEFAULT}
+    return {k: v for k, v in full.items() if not (k in off and v == off[k])}
 
 
-def _s1_options(name: str, values: Mapping) -> dict:
-    """The S1 planner options, complete: the planner's own defaults filled in, so that
-    two entries differ in their settings exactly where their planners differ."""
-    from .solve import S1_PLANNER_DEFAULTS
+def _s1_options(name: str, *layers: Mapping) -> dict:
+    """The S1 planner options, complete (the defaults filled in), so that two entries
+    differ in their settings exactly where their planners differ; checked."""
+    from .planners.s1_options import S1Options
 
-    _unknown(name, "s1.planner.", values, set(S1_PLANNER_DEFAULTS))
-    return {**S1_PLANNER_DEFAULTS, **values}
+    for values in layers:
+        _unknown(name, "s1.planner.", values, {f.name for f in fields(S1Options)})
+    try:
+        return asdict(S1Options.from_config(*layers))
+    except ValueError as exc:
+        raise _fail(name, "s1.planner", str(exc)) from None
 
 
 def _s2_settings(name: str, planner: str, values: Mapping) -> dict:
     """The solver settings, complete (defaults filled in), checked by building the planner
     object (cheap: CBF/MPC construction stores the settings; the NLP is built later)."""
-    from .solve import make_planner
-
     try:
         p = make_planner(S2_PLANNERS[planner], {"s2": {planner: dict(values)}})
     except (TypeError, ValueError) as exc:
@@ -293,8 +306,8 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
         rounds = dagger_rounds(cfg)
         if m.group(2) and int(m.group(2)) > rounds:
             raise _fail(name, "s1.stage", f"{stage} is not built: s1.dagger.rounds is {rounds}")
-        opts = {**((cfg.get("s1") or {}).get("planner") or {}), **(_section(name, s1e, "planner") or {})}
-        s1 = S1Spec(teacher, str(stage), _s1_options(name, opts))
+        s1 = S1Spec(teacher, str(stage), _s1_options(name, (cfg.get("s1") or {}).get("planner") or {},
+                                                      _section(name, s1e, "planner") or {}))
     if s2e is not None and s2e.get("planner") == PORTFOLIO:
         s2 = _portfolio(name, s2e, cfg)
     elif s2e is not None:
@@ -314,20 +327,10 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
             raise _fail(name, "mc.mode", f"not one of {', '.join(MODES)} (got {mce['mode']!r})")
         if not isinstance(mce["warm"], bool):
             raise _fail(name, "mc.warm", f"must be true or false (got {mce['warm']!r})")
-        values = {**(cfg.get("dual") or {}), **{k: v for k, v in mce.items() if k not in _MC_KEYS}}
-        try:
-            settings = _dual_settings(name, values)
-        except TypeError as exc:
-            raise _fail(name, "mc", str(exc)) from None
-        mc = MCSpec(mce["mode"], mce["warm"], settings)
+        mc = MCSpec(mce["mode"], mce["warm"], _dual_settings(name, cfg.get("dual") or {},
+                                                             {k: v for k, v in mce.items() if k not in _MC_KEYS}))
         if isinstance(s2, PortfolioSpec) and mc.mode != "mc":
             raise _fail(name, "mc.mode", "a portfolio of S2s needs the metacognitive controller (mc), not the gate")
-        try:  # the DualPlanner's own checks (ranges, combinations), without building S1 or S2
-            from .planners.dual import DualPlanner
-
-            DualPlanner(None, None, mode=mc.mode, warm=mc.warm, name=name, **mc.settings)
-        except ValueError as exc:
-            raise _fail(name, "mc", str(exc)) from None
     elif mce is not None:
         raise _fail(name, "mc", "only a configuration with both s1 and s2 has a metacognitive controller")
     count = entry.get("eval_count")
@@ -389,3 +392,39 @@ def make_configuration(name: str, cfg: Mapping, model: Any = None) -> Any:
     if name not in reg:
         raise ConfigurationError(f"unknown configuration {name!r}; the config's registry has {', '.join(reg)}")
     return reg[name].build(model)
+
+
+# ---------------------------------------------------------------- single systems from the config
+def _settings(cls, values: dict | None, where: str):
+    """Build a solver settings dataclass from a config dict, naming an unknown key."""
+    from .config import check_keys
+
+    check_keys(cls, where, values or {})
+    return cls(**(values or {}))
+
+
+def make_planner(name: str, cfg: Mapping | None = None, model: str | None = None) -> Any:
+    """A single system by its Table-1 name (CBF, MPC, NN), configured from the config's
+    ``s2`` / ``s1.planner`` sections over the defaults: the bootstrap teachers, the DAgger
+    and continual-learning rollouts, and every S1 / S2 of a registry entry."""
+    cfg = cfg or {}
+    s2 = cfg.get("s2", {})
+    if name == "CBF":
+        from .planners.cbf import CBFPlanner, CBFSettings
+
+        return CBFPlanner(_settings(CBFSettings, s2.get("cbf"), "s2.cbf"))
+    if name == "MPC":
+        from .planners.mpc import MPCPlanner, MPCSettings
+
+        m = dict(s2.get("mpc", {}))
+        solver = m.pop("solver", "fatrop")
+        _settings(MPCSettings, m, "s2.mpc")  # validates the keys
+        return MPCPlanner(solver=solver, **m)
+    if name == "NN":
+        from .planners.neural import NeuralPlanner
+        from .planners.s1_options import S1Options
+
+        if not model:
+            raise ValueError("planner NN needs --model PATH (a trained S1 checkpoint)")
+        return NeuralPlanner(model, S1Options.from_config((cfg.get("s1") or {}).get("planner")))
+    raise ValueError(f"unknown planner {name!r}; expected one of CBF, MPC, NN")

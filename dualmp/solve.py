@@ -7,9 +7,7 @@ step) with a hard SIGALRM backstop for a solver stuck inside one call.
 """
 from __future__ import annotations
 
-from dataclasses import fields
 import math
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -25,53 +23,6 @@ RESULT_COLUMNS = (
     "difficulty", "status", "error",
 )
 TRAJECTORY_COLUMNS = ("instance_id", "planner", "source", "x", "y", "ux", "uy")
-
-
-def _settings(cls, values: dict | None, where: str):
-    """Build a settings dataclass from a config dict, naming an unknown key."""
-    values = dict(values or {})
-    known = {f.name for f in fields(cls)}
-    bad = sorted(set(values) - known)
-    if bad:
-        raise ValueError(f"config key '{where}.{bad[0]}' is not a setting of {cls.__name__} (known: {', '.join(sorted(known))})")
-    return cls(**values)
-
-
-# NeuralPlanner options settable from config (s1.planner, a configuration's s1.planner)
-# with NeuralPlanner's own defaults (tests/test_configurations.py keeps them equal),
-# here so that resolving the registry at DAG build does not import torch
-S1_PLANNER_DEFAULTS = {"capture_radius": 0.0, "escape": True, "progress_window": None, "progress_distance": 0.25,
-                       "comfort_margin": 0.0, "comfort_patience": None}
-S1_PLANNER_KEYS = tuple(S1_PLANNER_DEFAULTS)
-
-
-def make_planner(name: str, cfg: dict | None = None, model: str | None = None):
-    """A planner by its Table-1 name, configured from the `s2` / `s1` config sections."""
-    cfg = cfg or {}
-    s2 = cfg.get("s2", {})
-    if name == "CBF":
-        from .planners.cbf import CBFPlanner, CBFSettings
-
-        return CBFPlanner(_settings(CBFSettings, s2.get("cbf"), "s2.cbf"))
-    if name == "MPC":
-        from .planners.mpc import MPCPlanner, MPCSettings
-
-        m = dict(s2.get("mpc", {}))
-        solver = m.pop("solver", "fatrop")
-        _settings(MPCSettings, m, "s2.mpc")  # validates the keys
-        return MPCPlanner(solver=solver, **m)
-    if name == "NN":
-        from .planners.neural import NeuralPlanner
-
-        if not model:
-            raise ValueError("planner NN needs --model PATH (a trained S1 checkpoint)")
-        opts = dict((cfg.get("s1") or {}).get("planner") or {})
-        bad = sorted(set(opts) - set(S1_PLANNER_KEYS))
-        if bad:
-            raise ValueError(f"config key 's1.planner.{bad[0]}' is not an S1 planner option "
-                             f"(known: {', '.join(S1_PLANNER_KEYS)})")
-        return NeuralPlanner(model, **opts)
-    raise ValueError(f"unknown planner {name!r}; expected one of CBF, MPC, NN")
 
 
 def result_row(sc: Scenario, ro: Rollout, planner: str, config_hash: str = "", dual: bool = False) -> dict:

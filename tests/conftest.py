@@ -60,6 +60,22 @@ def checkpoint(tmp_path_factory):
     return p
 
 
+def mc_settings(**overrides):
+    """The paper's MC (S2 restarts, no deadline rules, as the config's DMP-*-paper entries)
+    over the config's other MC defaults, with ``overrides``: where the MC tests start."""
+    from dualmp.planners.dual import DualSettings
+
+    return DualSettings.from_config({"handover": "restart", "deadline_pace": 0.0, "deadline_share": 0.0}, overrides)
+
+
+def s1_options(**overrides):
+    """The S1 options of the bare policy (no terminal capture) over the config's other
+    defaults, with ``overrides``: where the S1 tests start."""
+    from dualmp.planners.s1_options import S1Options
+
+    return S1Options.from_config({"capture_radius": 0.0}, overrides)
+
+
 def box_scenario(box=(1.8, 1.8, 3.2, 3.2), regime: str = "sink") -> Scenario:
     """Start (5, 5), goal (0, 0), one box between them."""
     return Scenario(bounds=(-10, 10, -10, 10), start=(5, 5), goal=(0, 0),

@@ -1,9 +1,9 @@
 """The stored sample of tests/test_quality_bar.py: non-timing results of NN, DMP-CBF
 (interleave) and DMP-CBF (restart) on hand-made scenarios, with an untrained, lively
-S1 policy (seeded).  Uses only APIs that predate the quality bar and the comfort
-preference, so the stored file was written by the code before them:
-
-    PYTHONPATH=<checkout before issue 11>:tests python tests/quality_sample.py tests/data/quality_sample.npz
+S1 policy (seeded).  The stored file was written by the code before the quality bar
+and the comfort preference (its planners took these options as keyword arguments:
+``PYTHONPATH=<that checkout>:tests python tests/quality_sample.py OUT.npz``); the
+planners here are the same, built with the settings dataclasses.
 """
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from dualmp.planners.dual import DualPlanner
 from dualmp.planners.neural import NeuralPlanner
 from dualmp.solve import solve_batch
 
+from conftest import mc_settings, s1_options
 from s1_helpers import box_scenario
 
 COLUMNS = ("success", "solved_by", "escalated", "status", "steps", "quality", "eta_path", "eta_smooth",
@@ -44,14 +45,15 @@ def scenarios() -> list:
 
 
 def planners(nn_options: dict | None = None, mc_options: dict | None = None) -> dict:
-    """The sampled planners, with extra NeuralPlanner / DualPlanner keyword options."""
+    """The sampled planners, with extra S1Options / DualSettings values."""
     nn_o, mc_o = dict(nn_options or {}), dict(mc_options or {})
     m = policy()
-    s1 = lambda: NeuralPlanner(m, capture_radius=2.0, **nn_o)  # noqa: E731
+    s1 = lambda: NeuralPlanner(m, s1_options(capture_radius=2.0, **nn_o))  # noqa: E731
     dual = dict(deadline_pace=0.15, deadline_share=0.7, **mc_o)
     return {"NN": s1(),
-            "DMP-CBF": DualPlanner(s1(), CBFPlanner(), handover="interleave", name="DMP-CBF", **dual),
-            "DMP-CBF-restart": DualPlanner(s1(), CBFPlanner(), handover="restart", name="DMP-CBF-restart", **mc_o)}
+            "DMP-CBF": DualPlanner(s1(), CBFPlanner(), mc_settings(handover="interleave", **dual), name="DMP-CBF"),
+            "DMP-CBF-restart": DualPlanner(s1(), CBFPlanner(), mc_settings(handover="restart", **mc_o),
+                                           name="DMP-CBF-restart")}
 
 
 def sample(nn_options: dict | None = None, mc_options: dict | None = None) -> dict[str, np.ndarray]:

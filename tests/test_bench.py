@@ -6,7 +6,7 @@ import pytest
 from dualmp.bench import bench_s2, summarise_s2, variant_config, write_s2_report
 from dualmp.families import generate_split
 from dualmp.scenario import InstanceFileError, write_instances
-from dualmp.solve import make_planner
+from dualmp.configurations import make_planner
 
 
 def test_variant_config_sets_the_option(paper_cfg):

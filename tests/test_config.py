@@ -68,7 +68,7 @@ def test_schema_lists_exactly_the_settings_the_code_takes():
     from dualmp.planners.cbf import CBFSettings
     from dualmp.planners.dual import DualSettings
     from dualmp.planners.mpc import MPCSettings
-    from dualmp.solve import S1_PLANNER_KEYS
+    from dualmp.planners.s1_options import S1Options
 
     names = lambda cls: {f.name for f in fields(cls)}  # noqa: E731
     assert _props("s2", "cbf") == names(CBFSettings)
@@ -76,7 +76,7 @@ def test_schema_lists_exactly_the_settings_the_code_takes():
     assert _props("s1", "train") == set(DEFAULT_TRAIN_CONFIG)
     assert _props("s1", "train", "weights") == set(DEFAULT_WEIGHTS)
     assert _props("s1", "train", "model") == names(ModelConfig)
-    assert _props("s1", "planner") == set(S1_PLANNER_KEYS)
+    assert _props("s1", "planner") == names(S1Options)
     assert _props("dual") == names(DualSettings)
     assert names(DaggerSettings) | {"epochs", "lr", "rounds"} == _props("s1", "dagger")
     assert names(DaggerSettings) | {"epochs", "lr", "blocks", "seed"} == _props("continual")
@@ -103,6 +103,19 @@ def test_each_default_has_one_home(paper_cfg):
 
     walk(paper_cfg, cfgmod.schema(), "")
     assert both == []
+
+
+def test_every_planner_setting_has_a_default():
+    """``defaults()`` supplies every field of the S1 options and the MC settings, so a
+    planner built from Python without a config needs no default of its own."""
+    from dataclasses import MISSING, fields
+
+    from dualmp.planners.dual import DualSettings
+    from dualmp.planners.s1_options import S1Options
+
+    for cls, where in ((S1Options, "s1.planner"), (DualSettings, "dual")):
+        assert set(cfgmod.defaults(where)) == {f.name for f in fields(cls)}, where
+        assert all(f.default is MISSING and f.default_factory is MISSING for f in fields(cls)), cls.__name__
 
 
 def test_every_object_in_the_schema_is_closed():

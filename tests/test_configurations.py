@@ -3,12 +3,13 @@ planners they describe, and bad entries fail naming the configuration and the fi
 from __future__ import annotations
 
 import copy
-import inspect
+from dataclasses import asdict
 
 import pytest
 
-from dualmp.configurations import (ConfigurationError, cold_partner, make_configuration, registry, s2_partner)
-from dualmp.solve import S1_PLANNER_DEFAULTS
+from dualmp.config import defaults
+from dualmp.configurations import (ConfigurationError, cold_partner, make_configuration, make_planner, registry,
+                                   s2_partner)
 
 
 def test_registry_is_the_config_mapping_in_order(paper_cfg, test_cfg):
@@ -20,11 +21,26 @@ def test_registry_is_the_config_mapping_in_order(paper_cfg, test_cfg):
     assert set(test_cfg["ablation"]) <= set(t)
 
 
-def test_s1_defaults_are_the_planners_own():
+def test_planners_built_from_the_config_have_its_values(paper_cfg, checkpoint):
+    """A planner built from config/config.yaml has the config's settings (the schema's
+    default where the config lists none), and one built from Python without a config
+    has the same: the defaults have no second home in the code."""
+    from dualmp.planners.dual import DualPlanner, DualSettings
     from dualmp.planners.neural import NeuralPlanner
+    from dualmp.planners.s1_options import S1Options
 
-    params = inspect.signature(NeuralPlanner.__init__).parameters
-    assert S1_PLANNER_DEFAULTS == {k: params[k].default for k in S1_PLANNER_DEFAULTS}
+    s1_cfg = paper_cfg["s1"]["planner"]
+    nn = make_planner("NN", paper_cfg, str(checkpoint))
+    assert nn.capture_radius == s1_cfg["capture_radius"] > 0
+    assert asdict(nn.options) == {**defaults("s1.planner"), **s1_cfg}
+    assert NeuralPlanner(checkpoint, S1Options.from_config()).options == nn.options
+    entry = paper_cfg["configurations"]["DMP-MPC"]
+    dp = registry(paper_cfg)["DMP-MPC"].build(checkpoint)
+    want = {**paper_cfg["dual"], **{k: v for k, v in entry["mc"].items() if k not in ("mode", "warm")}}
+    assert {k: getattr(dp.settings, k) for k in want} == want
+    assert dp.quality_threshold == entry["mc"]["quality_threshold"] and dp.handover == entry["mc"]["handover"]
+    assert dp.s1.comfort_margin == entry["s1"]["planner"]["comfort_margin"]
+    assert DualPlanner(None, None, DualSettings.from_config()).settings == DualSettings.from_config(paper_cfg["dual"])
 
 
 def test_paper_profile_planners_are_the_papers(paper_cfg, checkpoint):

@@ -13,7 +13,7 @@ from dualmp.planners.base import Rollout
 from dualmp.planners.dual import DualOutcome, DualPlanner, S2TimeModel
 from dualmp.solve import RESULT_COLUMNS, result_row, solve_batch
 
-from conftest import box_scenario
+from conftest import box_scenario, mc_settings, s1_options
 
 # The box (1.8..3.2)² sits on the start–goal diagonal of box_scenario().
 AROUND = np.vstack([np.linspace([5, 5], [5, 0], 40), np.linspace([5, 0], [0, 0], 40)[1:]])  # reaches, clear
@@ -67,7 +67,7 @@ def s1(states=THROUGH, status="collided", conf=0.3, delay=0.0) -> Scripted:
 
 def test_verified_s1_is_accepted_without_calling_s2():
     sc = scenario()
-    dp = DualPlanner(s1(AROUND, "reached", 0.9), MustNotCall(), name="DMP-MPC")
+    dp = DualPlanner(s1(AROUND, "reached", 0.9), MustNotCall(), mc_settings(), name="DMP-MPC")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     assert out.s1_accepted and not out.escalated and not out.s2_skipped
     assert ro.source == "S1" and out.solved_by == "S1" and out.s2_ms == 0.0
@@ -83,14 +83,14 @@ def test_a_status_claim_is_not_verification():
     """An S1 rollout that *says* reached but goes through the box is rejected."""
     sc = scenario()
     s2 = Scripted("MPC", AROUND, "reached")
-    ro, out = DualPlanner(s1(THROUGH, "reached"), s2).plan_with_outcome(sc, 60.0)
+    ro, out = DualPlanner(s1(THROUGH, "reached"), s2, mc_settings()).plan_with_outcome(sc, 60.0)
     assert not out.s1_accepted and out.escalated and len(s2.calls) == 1 and ro.source == "S2"
 
 
 def test_rejected_s1_escalates_and_runtime_is_s1_plus_s2():
     sc = scenario()
     s2 = Scripted("MPC", AROUND, "reached", delay=0.03)
-    dp = DualPlanner(s1(delay=0.01, conf=0.42), s2, name="DMP-MPC")
+    dp = DualPlanner(s1(delay=0.01, conf=0.42), s2, mc_settings(), name="DMP-MPC")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     assert out.escalated and not out.s1_accepted and len(s2.calls) == 1
     assert s2.calls[0]["warm_start"] is None
@@ -109,7 +109,8 @@ def test_failed_s2_falls_back_to_the_more_correct_s1_proposal():
     sc = scenario()
     c_s1, c_s2 = correctness(sc, HALFWAY), correctness(sc, SHORT_HIT)
     assert c_s1 > c_s2  # the S2 failure collides (λ_col penalty)
-    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Scripted("MPC", SHORT_HIT, "collided")).plan_with_outcome(sc, 60.0)
+    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Scripted("MPC", SHORT_HIT, "collided"),
+                          mc_settings()).plan_with_outcome(sc, 60.0)
     assert out.escalated and out.returned == "S1" and out.solved_by == "none"
     np.testing.assert_array_equal(ro.states, HALFWAY)
     assert ro.source == "S1" and out.correctness == pytest.approx(c_s1)
@@ -124,14 +125,15 @@ def test_failed_s2_that_is_more_correct_is_returned_and_said_so():
     down = np.linspace([5, 5], [5, 0], 40)
     better = np.vstack([down, np.linspace([5, 0], [1.0, 0], 30)[1:]])  # clear, ends 1 m from the goal
     assert correctness(sc, better) > correctness(sc, SHORT_HIT)
-    ro, out = DualPlanner(s1(SHORT_HIT, "collided"), Scripted("MPC", better, "timeout")).plan_with_outcome(sc, 60.0)
+    ro, out = DualPlanner(s1(SHORT_HIT, "collided"), Scripted("MPC", better, "timeout"),
+                          mc_settings()).plan_with_outcome(sc, 60.0)
     assert out.returned == "S2" and ro.source == "S2" and out.solved_by == "none"
     assert "returned the S2 rollout" in out.note
 
 
 def test_s2_crash_keeps_the_s1_proposal():
     sc = scenario()
-    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Raises()).plan_with_outcome(sc, 60.0)
+    ro, out = DualPlanner(s1(HALFWAY, "stalled"), Raises(), mc_settings()).plan_with_outcome(sc, 60.0)
     assert out.escalated and out.s2_status == "error" and out.returned == "S1"
     np.testing.assert_array_equal(ro.states, HALFWAY)
 
@@ -139,7 +141,7 @@ def test_s2_crash_keeps_the_s1_proposal():
 def test_budget_skip_uses_the_learned_s2_time():
     sc = scenario()
     s2 = Scripted("MPC", AROUND, "reached", delay=0.2)
-    dp = DualPlanner(s1(), s2, name="DMP-MPC")
+    dp = DualPlanner(s1(), s2, mc_settings(), name="DMP-MPC")
     # before any S2 data the budget counts as sufficient, however small
     _, first = dp.plan_with_outcome(sc, 0.05)
     assert first.escalated and math.isnan(first.s2_estimate_s) and len(s2.calls) == 1
@@ -161,13 +163,13 @@ def test_budget_skip_uses_the_learned_s2_time():
 def test_gate_mode_always_escalates_and_returns_s2():
     sc = scenario()
     s2 = Scripted("MPC", SHORT_HIT, "collided", delay=0.02)
-    gate = DualPlanner(s1(HALFWAY, "stalled"), s2, mode="gate")
+    gate = DualPlanner(s1(HALFWAY, "stalled"), s2, mc_settings(), mode="gate")
     gate.time_model("T").observe(sc.difficulty, 10.0)  # S2 "needs" 10 s; the gate does not care
     ro, out = gate.plan_with_outcome(sc, 0.01)
     assert out.escalated and not out.s2_skipped and len(s2.calls) == 1
     assert out.returned == "S2" and ro.source == "S2"  # even though S1 was more correct
     assert gate.name == "DMP-MPC-Gate"
-    mc = DualPlanner(s1(HALFWAY, "stalled"), s2)
+    mc = DualPlanner(s1(HALFWAY, "stalled"), s2, mc_settings())
     mc.time_model("T").observe(sc.difficulty, 10.0)
     assert mc.plan_with_outcome(sc, 0.01)[1].s2_skipped
 
@@ -175,8 +177,8 @@ def test_gate_mode_always_escalates_and_returns_s2():
 def test_warm_passes_the_rejected_s1_states():
     sc = scenario()
     cold_s2, warm_s2 = Scripted("MPC", AROUND, "reached"), Scripted("MPC", AROUND, "reached")
-    DualPlanner(s1(THROUGH), cold_s2).plan(sc)
-    _, out = DualPlanner(s1(THROUGH), warm_s2, warm=True).plan_with_outcome(sc)
+    DualPlanner(s1(THROUGH), cold_s2, mc_settings()).plan(sc)
+    _, out = DualPlanner(s1(THROUGH), warm_s2, mc_settings(), warm=True).plan_with_outcome(sc)
     assert cold_s2.calls[0]["warm_start"] is None
     np.testing.assert_array_equal(warm_s2.calls[0]["warm_start"], THROUGH)
     assert out.warm_started
@@ -187,10 +189,10 @@ def test_confidence_gated_warm_start(gate, warm):
     """warm_confidence 0 is always-warm (the paper's DMP-Warm); above 1 it is cold, call for call."""
     sc = scenario()
     s2 = Scripted("MPC", AROUND, "reached")
-    ro, out = DualPlanner(s1(THROUGH, conf=0.3), s2, warm=True, warm_confidence=gate).plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(THROUGH, conf=0.3), s2, mc_settings(warm_confidence=gate), warm=True).plan_with_outcome(sc)
     assert out.warm_started is warm and (s2.calls[0]["warm_start"] is not None) is warm
     cold = Scripted("MPC", AROUND, "reached")
-    ref_ro, ref = DualPlanner(s1(THROUGH, conf=0.3), cold, warm=warm).plan_with_outcome(sc)
+    ref_ro, ref = DualPlanner(s1(THROUGH, conf=0.3), cold, mc_settings(), warm=warm).plan_with_outcome(sc)
     assert (s2.calls[0]["warm_start"] is None) == (cold.calls[0]["warm_start"] is None)
     np.testing.assert_array_equal(ro.states, ref_ro.states)
     assert (out.solved_by, out.escalated, out.returned) == (ref.solved_by, ref.escalated, ref.returned)
@@ -209,7 +211,7 @@ def test_time_model_is_local_in_difficulty():
 
 
 def test_seeding_time_models_from_result_rows():
-    dp = DualPlanner(s1(), Scripted("MPC", AROUND, "reached"))
+    dp = DualPlanner(s1(), Scripted("MPC", AROUND, "reached"), mc_settings())
     n = dp.observe_s2_times([
         {"family": "T", "difficulty": 2.0, "s2_ms": 3000.0, "solved_by": "S2"},
         {"family": "T", "difficulty": 2.0, "s2_ms": 60000.0, "solved_by": "none"},  # failures are not learnt
@@ -220,7 +222,7 @@ def test_seeding_time_models_from_result_rows():
 
 def test_outcome_travels_typed_with_the_rollout():
     sc = scenario()
-    ro, out = DualPlanner(s1(), Scripted("MPC", AROUND, "reached")).plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(), Scripted("MPC", AROUND, "reached"), mc_settings()).plan_with_outcome(sc)
     assert isinstance(ro.outcome, DualOutcome) and ro.outcome is out
     assert "dual" not in ro.stats
     assert ro.stats["s1"] == {"who": "NN"} and ro.stats["s2"] == {"who": "MPC"}
@@ -228,9 +230,9 @@ def test_outcome_travels_typed_with_the_rollout():
 
 def test_invalid_arguments():
     with pytest.raises(ValueError, match="mode"):
-        DualPlanner(s1(), MustNotCall(), mode="sometimes")
+        DualPlanner(s1(), MustNotCall(), mc_settings(), mode="sometimes")
     with pytest.raises(ValueError, match="threshold"):
-        DualPlanner(s1(), MustNotCall(), threshold=0.0)
+        mc_settings(threshold=0.0)
 
 
 # ---------------------------------------------------------------- configurations
@@ -248,7 +250,7 @@ def test_real_s1_and_cbf_end_to_end(checkpoint):
     from dualmp.planners.neural import NeuralPlanner
     from dualmp.planners.cbf import CBFPlanner
 
-    dp = DualPlanner(NeuralPlanner(checkpoint), CBFPlanner(), name="DMP-CBF")
+    dp = DualPlanner(NeuralPlanner(checkpoint, s1_options()), CBFPlanner(), mc_settings(), name="DMP-CBF")
     res, traj, ros = solve_batch(dp, scs, 20.0)
     assert list(res.columns) == list(RESULT_COLUMNS) and len(res) == len(traj) == 2
     for (_, r), (_, t), ro in zip(res.iterrows(), traj.iterrows(), ros):

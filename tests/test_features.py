@@ -17,6 +17,7 @@ from dualmp.learning.demos import demos_frame
 from dualmp.learning.model import ModelConfig, S1Policy
 from dualmp.planners.neural import NeuralPlanner
 
+from conftest import s1_options
 from s1_helpers import box_scenario
 
 
@@ -135,7 +136,7 @@ def test_training_and_run_time_features_are_equal():
     trainer builds (torch, batched over demonstration rows) for the same states."""
     torch.manual_seed(0)
     sc = box_scenario(1)
-    planner = NeuralPlanner(S1Policy(ModelConfig()))
+    planner = NeuralPlanner(S1Policy(ModelConfig()), s1_options())
     planner.trace = []
     ro = planner.plan(sc)
     assert ro.steps > 8

@@ -13,6 +13,7 @@ from dualmp.learning import ood
 from dualmp.planners.dual import DualPlanner
 from dualmp.scenario import write_instances
 
+from conftest import mc_settings
 from s1_helpers import pursuit_demos
 from test_dual import AROUND, HALFWAY, Scripted, scenario
 
@@ -94,7 +95,7 @@ def test_the_guard_skips_s1_only_above_its_threshold(score, skipped):
     sc = scenario()
     s1 = ProfiledS1("NN", HALFWAY, "stalled", source="S1", confidence=0.4, score=score)
     s2 = Scripted("MPC", AROUND, "reached")
-    dp = DualPlanner(s1, s2, mode="mc", ood_threshold=6.0)
+    dp = DualPlanner(s1, s2, mc_settings(ood_threshold=6.0), mode="mc")
     ro, out = dp.plan_with_outcome(sc)
     assert ro.outcome.solved_by == "S2" and out.escalated
     assert (len(s1.calls) == 0) == skipped and len(s2.calls) == 1
@@ -110,7 +111,7 @@ def test_the_guard_off_is_the_mc_call_for_call():
     for kw in ({}, {"ood_threshold": 0.0}):
         s1 = ProfiledS1("NN", HALFWAY, "stalled", source="S1", confidence=0.4, score=1e9)
         s2 = Scripted("MPC", AROUND, "reached")
-        _, out = DualPlanner(s1, s2, mode="mc", **kw).plan_with_outcome(sc)
+        _, out = DualPlanner(s1, s2, mc_settings(**kw), mode="mc").plan_with_outcome(sc)
         outs.append((len(s1.calls), len(s2.calls), out.solved_by, out.note))
     assert outs[0] == outs[1] and outs[0][0] == 1
 

@@ -17,7 +17,7 @@ from dualmp.planners.handover import (DeadlineMonitor, RouteMonitor, RouteProgre
                                       verified_prefix)
 from dualmp.routing import guidance_route
 
-from conftest import box_scenario
+from conftest import box_scenario, mc_settings
 
 
 def scenario():
@@ -137,8 +137,10 @@ def test_residual_scenario_seeds_the_rest_of_the_route():
 def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
     sc = scenario()
     s1, s2 = Greedy(), Recording(CBFPlanner())
-    dp = DualPlanner(s1, s2, handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
-                     monitor_first=True, name="DMP-CBF")
+    dp = DualPlanner(s1, s2,
+                     mc_settings(handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
+                                 monitor_first=True),
+                     name="DMP-CBF")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     v = verify(sc, ro.states)
     assert v.success and out.solved_by == "S2" and out.escalated and out.handover == "interleave"
@@ -154,8 +156,10 @@ def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
     assert out.s1_steps > 0 and out.s2_steps <= 12 * out.repairs
     assert out.runtime_ms == pytest.approx(out.s1_ms + out.s2_ms)
     # reproducible: a fresh MC on the same query drives the same trajectory
-    ro2, out2 = DualPlanner(Greedy(), CBFPlanner(), handover="interleave", repair_steps=12, backoff_steps=5,
-                            progress_window=24, monitor_first=True, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
+    ro2, out2 = DualPlanner(Greedy(), CBFPlanner(),
+                            mc_settings(handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
+                                        monitor_first=True),
+                            name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
     np.testing.assert_array_equal(ro2.states, ro.states)
     assert (out2.repairs, out2.s1_steps, out2.s2_steps) == (out.repairs, out.s1_steps, out.s2_steps)
 
@@ -163,7 +167,7 @@ def test_interleave_repairs_where_s1_is_stuck_and_hands_back():
 def test_failed_interleave_falls_back_to_s2_from_the_start():
     sc = scenario()
     s2 = Recording(CBFPlanner(), fail_unless_original=sc.start)
-    dp = DualPlanner(Greedy(), s2, handover="interleave", progress_window=24, name="DMP-CBF")
+    dp = DualPlanner(Greedy(), s2, mc_settings(handover="interleave", progress_window=24), name="DMP-CBF")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     assert verify(sc, ro.states).success and out.solved_by == "S2"
     assert np.allclose(s2.calls[-1]["start"], sc.start) and len(s2.calls) == out.repairs + 1
@@ -172,21 +176,23 @@ def test_failed_interleave_falls_back_to_s2_from_the_start():
 
 def test_restart_and_gate_do_not_interleave():
     sc = scenario()
-    for kw in ({"handover": "restart"}, {"handover": "interleave", "mode": "gate"}):
+    for handover, mode in (("restart", "mc"), ("interleave", "gate")):
         s1, s2 = Greedy(), Recording(CBFPlanner())
-        ro, out = DualPlanner(s1, s2, name="DMP-CBF", **kw).plan_with_outcome(sc, 60.0)
+        dp = DualPlanner(s1, s2, mc_settings(handover=handover), mode=mode, name="DMP-CBF")
+        ro, out = dp.plan_with_outcome(sc, 60.0)
         assert out.handover == "restart" and out.repairs == 0
         assert [np.allclose(c["start"], sc.start) for c in s2.calls] == [True]
         assert not s1.calls[0]["monitor"]
     with pytest.raises(ValueError, match="handover"):
-        DualPlanner(Greedy(), CBFPlanner(), handover="sometimes")
+        mc_settings(handover="sometimes")
 
 
 def test_interleave_gives_up_once_repairs_take_more_steps_than_a_fresh_solve():
     sc = scenario()
     s2 = Recording(CBFPlanner())
     # no hand-back (max_repairs=0): S2 drives on in 12-step windows, which the cap cuts short
-    dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
+    dp = DualPlanner(Greedy(), s2,
+                     mc_settings(handover="interleave", repair_steps=12, progress_window=24, max_repairs=0),
                      name="DMP-CBF")
     dp.step_model(sc.family).observe(sc.difficulty, 5.0)  # a fresh S2 solve "takes" 5 steps
     ro, out = dp.plan_with_outcome(sc, 60.0)
@@ -195,13 +201,14 @@ def test_interleave_gives_up_once_repairs_take_more_steps_than_a_fresh_solve():
     assert "expected of a fresh S2 solve" in out.note and verify(sc, ro.states).success
     # the same without S2 data: no cap, the S2 windows carry on to the goal
     s2 = Recording(CBFPlanner())
-    dp = DualPlanner(Greedy(), s2, handover="interleave", repair_steps=12, progress_window=24, max_repairs=0,
+    dp = DualPlanner(Greedy(), s2,
+                     mc_settings(handover="interleave", repair_steps=12, progress_window=24, max_repairs=0),
                      name="DMP-CBF")
     ro, out = dp.plan_with_outcome(sc, 60.0)
     assert verify(sc, ro.states).success and out.repairs == len(s2.calls) > 1
     assert not any(np.allclose(c["start"], sc.start) for c in s2.calls)
     with pytest.raises(ValueError, match="repair_budget"):
-        DualPlanner(Greedy(), CBFPlanner(), repair_budget=0)
+        mc_settings(repair_budget=0)
 
 
 def test_a_crash_inside_the_hand_over_falls_back_to_s2_from_the_start(monkeypatch):
@@ -213,7 +220,8 @@ def test_a_crash_inside_the_hand_over_falls_back_to_s2_from_the_start(monkeypatc
     monkeypatch.setattr(dual, "residual_scenario", broken)
     sc = scenario()
     s2 = Recording(CBFPlanner())
-    ro, out = DualPlanner(Greedy(), s2, handover="interleave", progress_window=24,
+    ro, out = DualPlanner(Greedy(), s2,
+                          mc_settings(handover="interleave", progress_window=24),
                           name="DMP-CBF").plan_with_outcome(sc, 60.0)
     assert verify(sc, ro.states).success and out.solved_by == "S2"
     assert "interleave raised RuntimeError: hand-over bug" in out.note
@@ -224,7 +232,8 @@ def test_a_crash_inside_the_hand_over_falls_back_to_s2_from_the_start(monkeypatc
 def test_by_default_s1s_first_attempt_runs_unmonitored_and_resumed_pieces_are_monitored():
     sc = scenario()
     s1, s2 = Greedy(), Recording(CBFPlanner())
-    ro, out = DualPlanner(s1, s2, handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24,
+    ro, out = DualPlanner(s1, s2,
+                          mc_settings(handover="interleave", repair_steps=12, backoff_steps=5, progress_window=24),
                           name="DMP-CBF").plan_with_outcome(sc, 60.0)
     assert verify(sc, ro.states).success and out.repairs >= 1
     assert not s1.calls[0]["monitor"] and out.s1_status == "timeout"  # the paper's S1 proposal, to its horizon
@@ -243,13 +252,15 @@ def test_first_window_sets_how_long_the_first_attempt_may_go_without_progress():
     first = {}
     for w in (0, 96):
         s1 = Counting()
-        _, out = DualPlanner(s1, CBFPlanner(), handover="interleave", repair_steps=12, progress_window=24,
-                             monitor_first=True, first_window=w, name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
+        _, out = DualPlanner(s1, CBFPlanner(),
+                             mc_settings(handover="interleave", repair_steps=12, progress_window=24, monitor_first=True,
+                                         first_window=w),
+                             name="DMP-CBF").plan_with_outcome(scenario(), 60.0)
         assert out.s1_status == "stalled" and s1.calls[0]["monitor"]
         first[w] = s1.lengths[0]
     assert first[96] - first[0] >= 96 - 24 - 4  # checks every 4 steps
     with pytest.raises(ValueError, match="first_window"):
-        DualPlanner(Greedy(), CBFPlanner(), first_window=-1)
+        mc_settings(first_window=-1)
 
 
 @given(prog=st.lists(st.floats(0, 50), min_size=1, max_size=60), k=st.integers(0, 70),
@@ -272,7 +283,7 @@ def test_deadline_pace_moves_a_late_cut_back_to_where_s2_can_finish():
     j = deadline_index(p, late, 30.0, 520, 0.15)
     assert j < late and 30.0 - p[j] <= 0.15 * (520 - j) and 30.0 - p[j + 1] > 0.15 * (520 - j - 1)
     with pytest.raises(ValueError, match="deadline_pace"):
-        DualPlanner(Greedy(), CBFPlanner(), deadline_pace=-0.1)
+        mc_settings(deadline_pace=-0.1)
 
 
 def test_deadline_monitor_stops_a_wanderer_but_not_a_steady_pace():
@@ -292,13 +303,14 @@ def test_deadline_monitor_stops_a_wanderer_but_not_a_steady_pace():
     with pytest.raises(ValueError, match="deadline"):
         DeadlineMonitor(RouteProgress(route), H, 0.0, share)
     with pytest.raises(ValueError, match="deadline_share"):
-        DualPlanner(Greedy(), CBFPlanner(), deadline_share=0.5)  # needs deadline_pace
+        mc_settings(deadline_share=0.5)  # needs deadline_pace
 
 
 def test_deadline_share_stops_the_first_attempt_of_a_stuck_s1():
     s1 = Greedy()  # stuck in front of the box from about step 12 on, for the whole horizon
     sc = scenario()
     sc.horizon = 120
-    _, out = DualPlanner(s1, CBFPlanner(), handover="interleave", repair_steps=12, deadline_pace=0.15,
-                         deadline_share=0.5, name="DMP-CBF").plan_with_outcome(sc, 60.0)
+    _, out = DualPlanner(s1, CBFPlanner(),
+                         mc_settings(handover="interleave", repair_steps=12, deadline_pace=0.15, deadline_share=0.5),
+                         name="DMP-CBF").plan_with_outcome(sc, 60.0)
     assert s1.calls[0]["monitor"] and out.s1_status == "stalled"

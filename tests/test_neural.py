@@ -14,6 +14,7 @@ from dualmp.learning.model import ModelConfig, S1Policy
 from dualmp.planners.neural import NeuralPlanner, SafetyFilter
 from dualmp.scenario import Scenario
 
+from conftest import s1_options
 from s1_helpers import DRIFTS, box_scenario, pursuit_demos
 
 
@@ -103,7 +104,7 @@ def test_rollouts_of_an_untrained_policy_never_collide():
     reported status agrees with an independent check of the returned trajectory."""
     for i in range(6):
         sc = box_scenario(i)
-        ro = NeuralPlanner(_random_policy(i)).plan(sc, budget_s=10.0)
+        ro = NeuralPlanner(_random_policy(i), s1_options()).plan(sc, budget_s=10.0)
         assert ro.source == "S1" and ro.solver == "NN"
         assert ro.status in ("reached", "timeout", "stalled", "infeasible"), (ro.status, ro.error)
         assert len(ro.states) == ro.steps + 1
@@ -124,7 +125,7 @@ def test_a_policy_trained_on_demonstrations_reaches_the_goal():
 
     df, scs = pursuit_demos(6)
     ck = train_model(df, scs, {"epochs": 25, "val_fraction": 0.0, "seed": 1})
-    planner = NeuralPlanner(ck)
+    planner = NeuralPlanner(ck, s1_options())
     res = [planner.plan(sc) for sc in scs.values()]
     assert sum(r.status == "reached" for r in res) >= 4, [r.status for r in res]
     for r, sc in zip(res, scs.values()):
@@ -135,9 +136,9 @@ def test_a_policy_trained_on_demonstrations_reaches_the_goal():
 
 def test_budget_and_demos_frame():
     sc = box_scenario(0)
-    ro = NeuralPlanner(_random_policy(0)).plan(sc, budget_s=0.0)
+    ro = NeuralPlanner(_random_policy(0), s1_options()).plan(sc, budget_s=0.0)
     assert ro.status == "timeout" and ro.steps == 0
-    ro = NeuralPlanner(_random_policy(0)).plan(sc)
+    ro = NeuralPlanner(_random_policy(0), s1_options()).plan(sc)
     ro.status = "reached"
     df = demos_frame(sc, ro, "cbf")
     assert len(df) == ro.steps and list(df.step) == list(range(ro.steps))
@@ -188,8 +189,8 @@ def test_stall_rules():
             p.zero_()
     sc = Scenario(bounds=(-10, 10, -10, 10), start=(-5, -5), goal=(8, 8), obstacles=np.zeros((0, 4)),
                   drift=Drift("sink", a=0.8, b=0.8, shear=0.0))
-    a = NeuralPlanner(m).plan(sc)
-    b = NeuralPlanner(m, progress_window=40).plan(sc)
+    a = NeuralPlanner(m, s1_options()).plan(sc)
+    b = NeuralPlanner(m, s1_options(progress_window=40)).plan(sc)
     assert a.status == b.status == "stalled"
     assert "moved less than" in a.error and "no progress" in b.error
     assert b.steps < a.steps and np.allclose(a.controls, 0.0)
@@ -207,21 +208,22 @@ def test_terminal_capture_steers_straight_in_when_the_goal_is_in_clear_view():
     m = S1Policy(ModelConfig())
     sc = box_scenario((-3, -3, -2, -2))  # the box is off the start-goal line
     sc.start = np.array([1.5, 1.5])  # 2.1 m from the goal, in clear view
-    off = NeuralPlanner(m).plan(sc)
-    on = NeuralPlanner(m, capture_radius=4.0).plan(sc)
+    off = NeuralPlanner(m, s1_options()).plan(sc)
+    on = NeuralPlanner(m, s1_options(capture_radius=4.0)).plan(sc)
     assert on.status == "reached" and verify(sc, on.states).success
     assert on.stats["captured_steps"] == on.steps > 0 and on.stats["net_evals"] == 0
     assert off.stats["captured_steps"] == 0 and off.stats["net_evals"] > 0
     # behind the box the line of sight is blocked: the network drives
     sc2 = box_scenario()  # box (1.8..3.2)² on the diagonal, start (5, 5)
     sc2.start = np.array([3.6, 3.6])  # 5.1 m out: outside the radius anyway
-    assert NeuralPlanner(m, capture_radius=4.0).plan(sc2).stats["net_evals"] > 0
+    assert NeuralPlanner(m, s1_options(capture_radius=4.0)).plan(sc2).stats["net_evals"] > 0
     with pytest.raises(ValueError, match="capture_radius"):
-        NeuralPlanner(m, capture_radius=-1.0)
+        NeuralPlanner(m, s1_options(capture_radius=-1.0))
 
 
 def test_s1_planner_options_come_from_config_and_a_bad_key_is_named():
-    from dualmp.solve import make_planner
+    from dualmp.config import defaults
+    from dualmp.configurations import make_planner
 
     m = S1Policy(ModelConfig())
     from dualmp.learning.train import make_checkpoint, save_checkpoint
@@ -231,7 +233,7 @@ def test_s1_planner_options_come_from_config_and_a_bad_key_is_named():
         save_checkpoint(make_checkpoint(m, {}, {}), p)
         nn = make_planner("NN", {"s1": {"planner": {"capture_radius": 2.5, "escape": False}}}, str(p))
         assert nn.capture_radius == 2.5 and nn.escape is False
-        assert make_planner("NN", {}, str(p)).capture_radius == 0.0
+        assert make_planner("NN", {}, str(p)).capture_radius == defaults("s1.planner")["capture_radius"]
         with pytest.raises(ValueError, match="s1.planner.bogus"):
             make_planner("NN", {"s1": {"planner": {"bogus": 1}}}, str(p))
 

@@ -21,6 +21,8 @@ from dualmp.scenario import Scenario
 from dualmp.solve import solve_batch
 
 import quality_sample
+
+from conftest import mc_settings, s1_options
 from s1_helpers import box_scenario
 from test_dual import AROUND, HALFWAY, Scripted, s1, scenario
 
@@ -88,7 +90,7 @@ def test_predictions_are_local_in_the_features():
 def dual(rows: list[dict], cbf: Scripted, mpc: Scripted, **options) -> DualPlanner:
     model = PortfolioModel(table(rows), neighbours=len(rows))
     pf = Portfolio({"cbf": cbf, "mpc": mpc}, model, PortfolioSettings(neighbours=len(rows), **options))
-    return DualPlanner(s1(), None, handover="restart", name="DMP-Portfolio", portfolio=pf)
+    return DualPlanner(s1(), None, mc_settings(handover="restart"), name="DMP-Portfolio", portfolio=pf)
 
 
 def test_the_cheaper_bet_first_and_the_other_when_it_fails():
@@ -176,12 +178,12 @@ def test_with_one_s2_it_is_the_single_s2_mc_on_the_stored_sample():
                                   ("DMP-CBF-restart", "restart", {})):
         runs = {}
         for kind in ("single", "portfolio"):
-            s1 = NeuralPlanner(m, capture_radius=2.0, comfort_margin=0.0)
+            s1 = NeuralPlanner(m, s1_options(capture_radius=2.0, comfort_margin=0.0))
             if kind == "single":
-                p = DualPlanner(s1, CBFPlanner(), handover=handover, name=name, **extra)
+                p = DualPlanner(s1, CBFPlanner(), mc_settings(handover=handover, **extra), name=name)
             else:
-                p = DualPlanner(s1, None, handover=handover, name=name,
-                                portfolio=Portfolio({"cbf": CBFPlanner()}, fitted), **extra)
+                p = DualPlanner(s1, None, mc_settings(handover=handover, **extra), name=name,
+                                portfolio=Portfolio({"cbf": CBFPlanner()}, fitted))
             runs[kind] = solve_batch(p, quality_sample.scenarios(), 60.0, name)
         (single, _, ros1), (now, _, ros) = runs["single"], runs["portfolio"]
         assert (single["solved_by"] == "S2").any() and (single["solved_by"] == "S1").any()  # both paths run
@@ -193,7 +195,7 @@ def test_with_one_s2_it_is_the_single_s2_mc_on_the_stored_sample():
 
 def test_a_portfolio_is_no_gate():
     with pytest.raises(ValueError, match="metacognitive controller"):
-        DualPlanner(s1(), None, mode="gate", portfolio=Portfolio({"cbf": CBFPlanner()}))
+        DualPlanner(s1(), None, mc_settings(), mode="gate", portfolio=Portfolio({"cbf": CBFPlanner()}))
     with pytest.raises(ValueError, match="keyed by"):
         Portfolio({"CBF": CBFPlanner()})
     assert set(FEATURES) <= set(PORTFOLIO_COLUMNS)

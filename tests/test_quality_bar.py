@@ -21,6 +21,8 @@ from dualmp.planners.polish import PolishResult, low_clearance_stretches, polish
 from dualmp.rollout import Rollout
 
 import quality_sample
+
+from conftest import mc_settings, s1_options
 from test_dual import AROUND, THROUGH, Scripted, scenario, s1
 from test_neural import _next, _random_policy, _random_scene
 from s1_helpers import box_scenario
@@ -96,7 +98,7 @@ def test_comfort_keeps_the_margin_where_the_hard_filter_skims():
     pol = _random_policy(3)
     gaps = {}
     for c in (0.0, 0.2):
-        ro = NeuralPlanner(pol, capture_radius=4.0, comfort_margin=c).plan(sc, budget_s=10.0)
+        ro = NeuralPlanner(pol, s1_options(capture_radius=4.0, comfort_margin=c)).plan(sc, budget_s=10.0)
         v = verify(sc, ro.states)
         assert v.collision_free  # the hard test still guards every step
         gaps[c] = v.min_clearance
@@ -105,20 +107,22 @@ def test_comfort_keeps_the_margin_where_the_hard_filter_skims():
 
 def test_bad_comfort_margin():
     with pytest.raises(ValueError, match="comfort"):
-        NeuralPlanner(_random_policy(0), comfort_margin=-0.1)
+        NeuralPlanner(_random_policy(0), s1_options(comfort_margin=-0.1))
 
 
 # ---------------------------------------------------------------- the quality bar
 def test_bar_off_accepts_any_verified_s1():
     sc = scenario()
-    ro, out = DualPlanner(s1(SKIM, "reached", 0.9), Scripted("MPC", AROUND, "reached")).plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(SKIM, "reached", 0.9), Scripted("MPC", AROUND, "reached"),
+                          mc_settings()).plan_with_outcome(sc)
     assert out.solved_by == "S1" and not out.below_quality and out.s2_ms == 0.0
     np.testing.assert_array_equal(ro.states, SKIM)
 
 
 def test_polish_that_verifies_and_scores_higher_is_returned_and_charged_to_s2():
     sc = scenario()
-    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(), quality_threshold=0.8, quality_action="polish")
+    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(),
+                     mc_settings(quality_threshold=0.8, quality_action="polish"))
     ro, out = dp.plan_with_outcome(sc)
     q0 = quality(sc, SKIM).q
     v = verify(sc, ro.states)
@@ -134,7 +138,8 @@ def test_a_polish_that_fails_verification_leaves_the_s1_rollout(monkeypatch):
     sc = scenario()
     bad = PolishResult(Scripted("X", THROUGH, "reached").plan(sc), 0.004, 12, 1, "polish: scripted")
     monkeypatch.setattr(dualmod, "polish", lambda *a, **k: bad)
-    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(), quality_threshold=0.8, quality_action="polish")
+    dp = DualPlanner(s1(SKIM, "reached", 0.9), CBFPlanner(),
+                     mc_settings(quality_threshold=0.8, quality_action="polish"))
     ro, out = dp.plan_with_outcome(sc)
     np.testing.assert_array_equal(ro.states, SKIM)
     assert out.below_quality and not out.polished and out.solved_by == "S1" and "not verified" in out.note
@@ -160,8 +165,8 @@ def test_a_tracker_that_collides_fails_the_polish():
     s2.tracking_controller = IntoTheBox
     res = polish(sc, s1(SKIM, "reached").plan(sc), s2, PolishSettings(gap=0.2), 10.0)
     assert res.rollout is None and "not clear" in res.note
-    ro, out = DualPlanner(s1(SKIM, "reached"), s2, quality_threshold=0.8,
-                          quality_action="polish").plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(SKIM, "reached"), s2,
+                          mc_settings(quality_threshold=0.8, quality_action="polish")).plan_with_outcome(sc)
     np.testing.assert_array_equal(ro.states, SKIM)
     assert out.below_quality and not out.polished and not s2.calls  # polish never calls S2's plan
 
@@ -169,11 +174,11 @@ def test_a_tracker_that_collides_fails_the_polish():
 def test_escalate_returns_s2_only_if_better():
     sc = scenario()
     s2 = Scripted("MPC", AROUND, "reached")
-    ro, out = DualPlanner(s1(SKIM, "reached"), s2, quality_threshold=0.8).plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(SKIM, "reached"), s2, mc_settings(quality_threshold=0.8)).plan_with_outcome(sc)
     assert len(s2.calls) == 1 and out.escalated and out.solved_by == "S2"
     np.testing.assert_array_equal(ro.states, AROUND)
     worse = Scripted("MPC", SKIM, "reached")  # below the floor as well, and worse: S1 stands
-    ro, out = DualPlanner(s1(AROUND, "reached"), worse, clearance_floor=3.0).plan_with_outcome(sc)
+    ro, out = DualPlanner(s1(AROUND, "reached"), worse, mc_settings(clearance_floor=3.0)).plan_with_outcome(sc)
     assert out.below_quality and out.solved_by == "S1"
     np.testing.assert_array_equal(ro.states, AROUND)
 
@@ -181,13 +186,13 @@ def test_escalate_returns_s2_only_if_better():
 def test_clearance_floor_and_family_thresholds():
     sc = scenario("LS")
     q_around = quality(sc, AROUND).q
-    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"), quality_threshold=0.99,
-                     family_thresholds={"LS": 0.0})
+    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"),
+                     mc_settings(quality_threshold=0.99, family_thresholds={"LS": 0.0}))
     assert dp.tau("LS") == 0.0 and dp.tau("DC") == 0.99 and not dp.quality_bar_on("LS")
     ro, out = dp.plan_with_outcome(sc)
     assert not out.below_quality and np.isnan(out.judged_quality)
     # a floor above AROUND's gap: it is judged, S2's SKIM is below the floor too and worse
-    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"), clearance_floor=5.0)
+    dp = DualPlanner(s1(AROUND, "reached"), Scripted("MPC", SKIM, "reached"), mc_settings(clearance_floor=5.0))
     ro, out = dp.plan_with_outcome(sc)
     assert out.below_quality and out.judged_quality == pytest.approx(q_around)
     np.testing.assert_array_equal(ro.states, AROUND)
@@ -197,7 +202,7 @@ def test_invalid_quality_settings():
     for kw in ({"quality_threshold": 1.5}, {"family_thresholds": {"LS": -0.1}}, {"clearance_floor": -1.0},
                {"quality_action": "retry"}, {"polish_gap": 0.0}, {"polish_steps": 0}):
         with pytest.raises(ValueError):
-            DualPlanner(None, None, **kw)
+            mc_settings(**kw)
 
 
 def test_detour_monitor_stops_wandering_but_not_a_detour_along_the_route():
@@ -216,7 +221,7 @@ def test_detour_monitor_stops_wandering_but_not_a_detour_along_the_route():
     with pytest.raises(ValueError):
         DetourMonitor(RouteProgress(route), 1.0, route[0])
     with pytest.raises(ValueError):
-        DualPlanner(None, None, path_floor=1.0)
+        mc_settings(path_floor=1.0)
 
 
 class Circler:
@@ -246,7 +251,8 @@ def test_the_path_floor_stops_a_wandering_s1(handover):
     sc.horizon = 400
     runs = {}
     for floor in (0.0, 0.6):
-        ro, out = DualPlanner(Circler(), CBFPlanner(), handover=handover, path_floor=floor).plan_with_outcome(sc)
+        ro, out = DualPlanner(Circler(), CBFPlanner(),
+                              mc_settings(handover=handover, path_floor=floor)).plan_with_outcome(sc)
         assert out.solved_by == "S2" and verify(sc, ro.states).success
         runs[floor] = out
     # without the floor the circler runs out the horizon; with it, it is stopped (driven + the
@@ -276,6 +282,6 @@ class CircleThenReach(Circler):
 def test_when_s2_fails_after_the_path_floor_stopped_s1_the_unmonitored_s1_is_returned():
     sc = scenario()
     s2 = Scripted("CBF", THROUGH, "collided")
-    ro, out = DualPlanner(CircleThenReach(), s2, handover="restart", path_floor=0.6).plan_with_outcome(sc)
+    ro, out = DualPlanner(CircleThenReach(), s2, mc_settings(handover="restart", path_floor=0.6)).plan_with_outcome(sc)
     assert out.s1_status == "stalled" and out.escalated and len(s2.calls) == 1
     assert out.solved_by == "S1" and verify(sc, ro.states).success and "rerun unmonitored" in out.note

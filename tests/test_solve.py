@@ -8,8 +8,9 @@ import pandas as pd
 import pytest
 
 from dualmp.cli import main
+from dualmp.configurations import make_planner
 from dualmp.planners.base import Rollout
-from dualmp.solve import RESULT_COLUMNS, make_planner, shard, solve_batch
+from dualmp.solve import RESULT_COLUMNS, shard, solve_batch
 
 from conftest import box_scenario
 

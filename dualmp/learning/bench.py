@@ -32,6 +32,7 @@ def main() -> None:
     single_thread()
     from dualmp.learning.train import load_checkpoint, save_checkpoint, train_model
     from dualmp.planners.neural import NeuralPlanner, bench_nn
+    from dualmp.planners.s1_options import S1Options
     from dualmp.scenario import read_instances
 
     out = Path(a.out)
@@ -47,7 +48,8 @@ def main() -> None:
         ck = train_model(demos, scs, json.loads(a.cfg), log_csv=f"{out}_log.csv")
         train_s = time.perf_counter() - t
         save_checkpoint(ck, f"{out}.pt")
-    planner = NeuralPlanner(ck, escape=not a.no_escape)
+    # the bare policy under the filter: no terminal capture, the config's other options
+    planner = NeuralPlanner(ck, S1Options.from_config(capture_radius=0.0, escape=not a.no_escape))
     ev = read_instances(inst / "eval.parquet")[: a.n_eval]
     planner.plan(read_instances(inst / "train.parquet")[0])  # warm-up: first torch calls
     df = bench_nn(planner, ev)

@@ -41,7 +41,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 import math
 import time
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -56,8 +56,6 @@ from .polish import PolishSettings, polish
 from .portfolio import Portfolio
 
 MODES = ("mc", "gate")
-HANDOVERS = ("restart", "interleave")
-QUALITY_ACTIONS = ("escalate", "polish")  # what the MC does with a verified trajectory below the quality bar
 GATE_SUFFIX = "-Gate"  # "DMP-MPC-Gate": the same arm run by the plain S1→S2 gate
 
 
@@ -159,50 +157,66 @@ class DualOutcome:
 
 @dataclass
 class DualSettings:
-    """MC parameters (config section ``dual``, all optional)."""
+    """MC parameters (config section ``dual``).  The defaults are the packaged config's
+    (``DualSettings.from_config()``), the value checks the schema's."""
 
-    threshold: float = 1.0  # accept S1 when correctness >= threshold (1.0 = strict success)
-    time_quantile: float = 0.5  # quantile of neighbouring S2 times taken as "expected"
-    time_neighbours: int = 25  # k of the nearest-neighbour estimate
-    budget_factor: float = 1.0  # sufficient when remaining >= budget_factor * expected
+    threshold: float  # accept S1 when correctness >= threshold (1.0 = strict success)
+    time_quantile: float  # quantile of neighbouring S2 times taken as "expected"
+    time_neighbours: int  # k of the nearest-neighbour estimate
+    budget_factor: float  # sufficient when remaining >= budget_factor * expected
     # (ours) what S2 does with a rejected S1 rollout in "mc" mode (docs/dual.md):
     # "restart" = the paper: S2 solves the query again from the start;
     # "interleave" = S2 takes over where S1 went wrong, for repair_steps steps, then S1 resumes
-    # (the configured default; DualPlanner itself defaults to the paper's restart)
-    handover: str = "interleave"
-    repair_steps: int = 40  # S2 steps per repair (0: S2 drives on to the goal)
-    backoff_steps: int = 10  # S2 takes over this many steps before S1's best point
-    progress_window: int = 80  # S1 stops when its progress along the route ...
-    progress_gain: float = 0.3  # ... grew less than this (m) over the window
-    monitor_first: bool = False  # also monitor S1's first attempt (False: it runs as in the paper)
-    first_window: int = 0  # the first attempt's progress window when monitored (0: progress_window)
-    deadline_pace: float = 0.0  # m/step: cut S1 no later than S2 at this pace can still finish (0: off)
-    deadline_share: float = 0.0  # stop S1's first attempt once S2 would need more than this share
-    #                              of the steps left (at deadline_pace; 0: off)
-    max_repairs: int = 3  # hand-backs to S1 per instance; then S2 drives on to the goal
-    repair_budget: float = 1.0  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
+    handover: str
+    repair_steps: int  # S2 steps per repair (0: S2 drives on to the goal)
+    backoff_steps: int  # S2 takes over this many steps before S1's best point
+    progress_window: int  # S1 stops when its progress along the route ...
+    progress_gain: float  # ... grew less than this (m) over the window
+    monitor_first: bool  # also monitor S1's first attempt (False: it runs as in the paper)
+    first_window: int  # the first attempt's progress window when monitored (0: progress_window)
+    deadline_pace: float  # m/step: cut S1 no later than S2 at this pace can still finish (0: off)
+    deadline_share: float  # stop S1's first attempt once S2 would need more than this share
+    #                        of the steps left (at deadline_pace; 0: off)
+    max_repairs: int  # hand-backs to S1 per instance; then S2 drives on to the goal
+    repair_budget: float  # give up interleaving once its S2 steps exceed this x a fresh S2 solve's
     # (ours) a warm-starting configuration warm-starts S2 only from a rejected S1 rollout whose
     # confidence is at least this (0: always, the paper's DMP-Warm; above 1: never, i.e. cold)
-    warm_confidence: float = 0.0
+    warm_confidence: float
     # (ours) the quality bar on a verified S1 (or interleaved) trajectory, docs/dual.md:
-    path_floor: float = 0.0  # stop S1's first attempt once its projected eta_path falls below this (0: off)
-    quality_threshold: float = 0.0  # tau: its Q must be at least this (0: off, any verified one is accepted)
-    family_thresholds: dict = field(default_factory=dict)  # family -> tau, over quality_threshold
-    clearance_floor: float = 0.0  # m: its smallest disc gap must be at least this (0: off)
-    quality_action: str = "escalate"  # below the bar: "escalate" (S2 from the start) or "polish"
-    polish_gap: float = 0.2  # m: the polish hands S2 the stretches with a smaller gap (at least the floor)
-    polish_lead: int = 5  # S2 takes over this many steps before a stretch
-    polish_extra: int = 30  # ... and must rejoin S1's trajectory within this many steps after it
-    polish_steps: int = 200  # S2 steps a polish may take in all
+    path_floor: float  # stop S1's first attempt once its projected eta_path falls below this (0: off)
+    quality_threshold: float  # tau: its Q must be at least this (0: off, any verified one is accepted)
+    family_thresholds: dict  # family -> tau, over quality_threshold
+    clearance_floor: float  # m: its smallest disc gap must be at least this (0: off)
+    quality_action: str  # below the bar: "escalate" (S2 from the start) or "polish"
+    polish_gap: float  # m: the polish hands S2 the stretches with a smaller gap (at least the floor)
+    polish_lead: int  # S2 takes over this many steps before a stretch
+    polish_extra: int  # ... and must rejoin S1's trajectory within this many steps after it
+    polish_steps: int  # S2 steps a polish may take in all
     # (ours) the out-of-distribution guard, docs/dual.md: skip S1 and have S2 solve from the start
     # when the instance's OOD score against S1's training instances exceeds this (0: off)
-    ood_threshold: float = 0.0
+    ood_threshold: float
+
+    def __post_init__(self) -> None:
+        from ..config import check_section
+
+        check_section(SECTION, asdict(self))  # each value's range (the schema's `dual`)
+        if self.deadline_share > 0 and self.deadline_pace == 0:
+            raise ValueError(f"deadline_share {self.deadline_share} needs deadline_pace > 0")
+
+    @classmethod
+    def from_config(cls, *layers: Mapping | None, **overrides: Any) -> "DualSettings":
+        """The packaged defaults, then each layer (a config's ``dual``, a registry entry's
+        ``mc`` fields) and ``overrides`` over them; an unknown key is named."""
+        from ..config import settings
+
+        return settings(cls, SECTION, *layers, **overrides)
 
 
+SECTION = "dual"
 # DualSettings fields left out of a configuration's resolved settings while at their default
 # (added after the results they would otherwise re-hash: an unchanged configuration keeps its
 # settings_hash and its evaluation is not rerun)
-OFF_BY_DEFAULT = {"ood_threshold": 0.0}
+OFF_BY_DEFAULT = ("ood_threshold",)
 
 
 # ---------------------------------------------------------------- planner
@@ -235,78 +249,39 @@ class DualPlanner:
     the config's registry by ``dualmp.configurations``.
     """
 
-    def __init__(self, s1: Any, s2: Any, mode: str = "mc", threshold: float = 1.0, warm: bool = False,
-                 name: str | None = None, time_quantile: float = 0.5, time_neighbours: int = 25,
-                 budget_factor: float = 1.0, handover: str = "restart", repair_steps: int = 40,
-                 backoff_steps: int = 10, progress_window: int = 80, progress_gain: float = 0.3,
-                 max_repairs: int = 3, repair_budget: float = 1.0, monitor_first: bool = False,
-                 first_window: int = 0, deadline_pace: float = 0.0, deadline_share: float = 0.0,
-                 warm_confidence: float = 0.0, path_floor: float = 0.0, quality_threshold: float = 0.0,
-                 family_thresholds: dict | None = None, clearance_floor: float = 0.0,
-                 quality_action: str = "escalate", polish_gap: float = 0.2, polish_lead: int = 5,
-                 polish_extra: int = 30, polish_steps: int = 200, portfolio: Portfolio | None = None,
-                 ood_threshold: float = 0.0) -> None:
+    def __init__(self, s1: Any, s2: Any, settings: DualSettings, mode: str = "mc", warm: bool = False,
+                 name: str | None = None, portfolio: Portfolio | None = None) -> None:
+        """``settings``: the MC's (``DualSettings.from_config()`` gives the shipped config's);
+        ``mode``: "mc" or the authors' "gate"; ``warm``: warm-start S2 from the rejected S1
+        rollout (DMP-Warm); ``portfolio``: several S2s (ours), its first the primary S2."""
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if handover not in HANDOVERS:
-            raise ValueError(f"handover must be one of {HANDOVERS}, got {handover!r}")
-        if repair_steps < 0 or backoff_steps < 0 or max_repairs < 0:
-            raise ValueError("repair_steps, backoff_steps and max_repairs must be >= 0")
-        self.handover = handover if mode == "mc" else "restart"  # the gate is the authors' runner
-        self.repair_steps, self.backoff_steps = int(repair_steps), int(backoff_steps)
-        self.progress_window, self.progress_gain = int(progress_window), float(progress_gain)
-        self.max_repairs = int(max_repairs)
-        self.monitor_first = bool(monitor_first)
-        if first_window < 0:
-            raise ValueError(f"first_window must be >= 0 steps, got {first_window}")
-        self.first_window = int(first_window) or self.progress_window
-        if not deadline_pace >= 0:
-            raise ValueError(f"deadline_pace must be >= 0 m/step, got {deadline_pace}")
-        self.deadline_pace = float(deadline_pace)
-        if not 0.0 <= deadline_share <= 1.0 or (deadline_share > 0 and self.deadline_pace == 0):
-            raise ValueError(f"deadline_share must be in [0, 1] and needs deadline_pace > 0, got {deadline_share}")
-        self.deadline_share = float(deadline_share)
-        if not repair_budget > 0:
-            raise ValueError(f"repair_budget must be > 0, got {repair_budget}")
-        self.repair_budget = float(repair_budget)
-        if self.handover == "interleave":
-            RouteMonitor.validate(self.progress_window, self.progress_gain)
-        if not 0.0 < threshold <= 1.0:
-            raise ValueError(f"threshold must be in (0, 1], got {threshold}")
-        if budget_factor <= 0:
-            raise ValueError(f"budget_factor must be > 0, got {budget_factor}")
-        if not 0.0 <= path_floor < 1.0:
-            raise ValueError(f"path_floor must be in [0, 1), got {path_floor}")
-        self.path_floor = float(path_floor)
-        taus = dict(family_thresholds or {})
-        for fam, tau in [("quality_threshold", quality_threshold)] + list(taus.items()):
-            if not 0.0 <= float(tau) <= 1.0:
-                raise ValueError(f"quality threshold ({fam}) must be in [0, 1], got {tau}")
-        self.quality_threshold = float(quality_threshold)
-        self.family_thresholds = {str(k): float(v) for k, v in taus.items()}
-        if not clearance_floor >= 0:
-            raise ValueError(f"clearance_floor must be >= 0 m, got {clearance_floor}")
-        self.clearance_floor = float(clearance_floor)
-        if quality_action not in QUALITY_ACTIONS:
-            raise ValueError(f"quality_action must be one of {QUALITY_ACTIONS}, got {quality_action!r}")
-        self.quality_action = quality_action
-        if not polish_gap > 0 or polish_lead < 0 or polish_extra < 1 or polish_steps < 1:
-            raise ValueError("polish_gap must be > 0 m, polish_lead >= 0, polish_extra and polish_steps >= 1")
-        self.polish_settings = PolishSettings(gap=max(float(polish_gap), self.clearance_floor), lead=int(polish_lead),
-                                              extra=int(polish_extra), max_steps=int(polish_steps))
-        if not ood_threshold >= 0:
-            raise ValueError(f"ood_threshold must be >= 0 (0: off), got {ood_threshold}")
-        self.ood_threshold = float(ood_threshold)
         if portfolio is not None and mode != "mc":
             raise ValueError("a portfolio of S2s needs the metacognitive controller (mode mc), not the gate")
+        st = self.settings = settings
+        self.handover = st.handover if mode == "mc" else "restart"  # the gate is the authors' runner
+        self.repair_steps, self.backoff_steps = int(st.repair_steps), int(st.backoff_steps)
+        self.progress_window, self.progress_gain = int(st.progress_window), float(st.progress_gain)
+        self.max_repairs = int(st.max_repairs)
+        self.monitor_first = bool(st.monitor_first)
+        self.first_window = int(st.first_window) or self.progress_window
+        self.deadline_pace, self.deadline_share = float(st.deadline_pace), float(st.deadline_share)
+        self.repair_budget = float(st.repair_budget)
+        self.path_floor = float(st.path_floor)
+        self.quality_threshold = float(st.quality_threshold)
+        self.family_thresholds = {str(k): float(v) for k, v in st.family_thresholds.items()}
+        self.clearance_floor = float(st.clearance_floor)
+        self.quality_action = st.quality_action
+        self.polish_settings = PolishSettings(gap=max(float(st.polish_gap), self.clearance_floor),
+                                              lead=int(st.polish_lead), extra=int(st.polish_extra),
+                                              max_steps=int(st.polish_steps))
+        self.ood_threshold = float(st.ood_threshold)
         self.portfolio = portfolio  # (ours, issue 13) several S2s and the learnt choice between them
         self.s1, self.s2 = s1, (portfolio.primary if portfolio is not None and s2 is None else s2)
-        self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
-        if not warm_confidence >= 0:
-            raise ValueError(f"warm_confidence must be >= 0, got {warm_confidence}")
-        self.warm_confidence = float(warm_confidence)
-        self.time_quantile, self.time_neighbours = float(time_quantile), int(time_neighbours)
-        self.budget_factor = float(budget_factor)
+        self.mode, self.threshold, self.warm = mode, float(st.threshold), bool(warm)
+        self.warm_confidence = float(st.warm_confidence)
+        self.time_quantile, self.time_neighbours = float(st.time_quantile), int(st.time_neighbours)
+        self.budget_factor = float(st.budget_factor)
         s2n = getattr(s2, "name", type(s2).__name__)
         self.name = name or f"DMP-{s2n}{'-Warm' if warm else ''}{GATE_SUFFIX if mode == 'gate' else ''}"
         self.time_models: dict[tuple[str, str], S2TimeModel] = {}

@@ -29,7 +29,7 @@ although a full-authority control would escape.  It is reached only when
 tiers 1–6 are all inadmissible, so it changes nothing else (docs/s1.md has
 the effect per family); ``escape=False`` gives the paper's filter.
 
-Terminal capture (ours, ``capture_radius`` > 0, off by default): at a query
+Terminal capture (ours, ``capture_radius`` > 0, on in config/config.yaml): at a query
 step within ``capture_radius`` of the goal whose straight segment to the goal
 is clear for the disc, the proposal is the drift-compensating goal-directed
 control (recomputed every step, still filtered) instead of the network's. The
@@ -74,6 +74,7 @@ from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_c
 from ..learning.model import S1Policy
 from ..learning.train import load_checkpoint, model_from_checkpoint
 from .base import LoopSettings, Rollout
+from .s1_options import S1Options
 
 CLEARANCE_EPS = 1e-9
 REJECT_MARGIN = 1e-7  # m: segment_hits' box pre-test; ≫ the test's rounding errors (~1e-14 m)
@@ -150,9 +151,8 @@ class SafetyFilter:
     """The one-step tiered filter for one scenario (vectorised candidate checks)."""
 
     def __init__(self, scenario: Scenario, escape: bool = True, comfort: float = 0.0) -> None:
+        """``comfort``: ``S1Options.comfort_margin`` (>= 0, checked there)."""
         self.sc = scenario
-        if not comfort >= 0:
-            raise ValueError(f"comfort margin must be >= 0 m, got {comfort}")
         self.comfort = float(comfort)  # (ours) preferred extra gap, see choose_comfortable
         self.rects = scenario.obstacles
         r = self.rects
@@ -325,10 +325,10 @@ class NeuralPlanner:
 
     name = "NN"
 
-    def __init__(self, model: str | Path | dict | S1Policy, hold: int | None = None,
-                 settings: LoopSettings | None = None, progress_window: int | None = None,
-                 progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0,
-                 comfort_margin: float = 0.0, comfort_patience: int | None = None) -> None:
+    def __init__(self, model: str | Path | dict | S1Policy, options: S1Options, hold: int | None = None,
+                 settings: LoopSettings | None = None) -> None:
+        """``options``: the run-time options (config ``s1.planner``; ``S1Options.from_config()``
+        gives the shipped config's); ``hold`` overrides the model's, ``settings`` the loop's."""
         self.ood_profile: dict | None = None  # the training instances' profile (learning.ood), if stored
         if isinstance(model, S1Policy):
             self.model = model.eval()
@@ -340,19 +340,17 @@ class NeuralPlanner:
         self.L = self.model.cfg.context_len
         self.settings = settings or LoopSettings()
         self._net = self.model.frozen_delta_u()
-        self.progress_window = int(progress_window) if progress_window else H_NEVER
-        self.progress_distance = float(progress_distance)
-        if not capture_radius >= 0:
-            raise ValueError(f"capture_radius must be >= 0, got {capture_radius}")
-        self.capture_radius = float(capture_radius)
-        if not comfort_margin >= 0:
-            raise ValueError(f"comfort_margin must be >= 0 m, got {comfort_margin}")
-        self.comfort_margin = float(comfort_margin)  # (ours) the filter's soft preference, 0 = off
-        self.comfort_patience = int(comfort_patience) if comfort_patience else H_NEVER  # None / 0: never suspended
+        self.options = options
+        self.progress_window = int(options.progress_window) if options.progress_window else H_NEVER
+        self.progress_distance = float(options.progress_distance)
+        self.capture_radius = float(options.capture_radius)
+        self.comfort_margin = float(options.comfort_margin)  # (ours) the filter's soft preference, 0 = off
+        # None / 0: never suspended
+        self.comfort_patience = int(options.comfort_patience) if options.comfort_patience else H_NEVER
 
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
-        self.escape = bool(escape)
+        self.escape = bool(options.escape)
         cfg = self.model.cfg
         self._np_ctx = np.zeros((1, cfg.context_len, 2), dtype=np.float32)
         self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
