@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .config import defaults
 from .dynamics import REGIMES, Drift
 from .scenario import InstanceFileError, Scenario, read_instances
 
@@ -32,7 +33,6 @@ SCENARIO_SUFFIXES = (".yaml", ".yml", ".json")
 KEYS = ("bounds", "start", "goal", "rectangles", "drift", "goal_tol", "body_radius", "u_max", "dt", "horizon", "name")
 DRIFT_PARAMS = {"sink": ("a", "b", "shear"), "weak_shear": ("a", "b", "shear"),
                 "rotate_cw": ("damp", "omega"), "rotate_ccw": ("damp", "omega")}
-ROBOT_DEFAULTS = {"body_radius": 0.25, "u_max": 3.0, "dt": 0.075, "horizon": 900}  # config/config.yaml
 GOAL_TOL = 0.5
 
 
@@ -101,7 +101,8 @@ def scenario_from_dict(d: Any, robot: dict | None = None, instance_id: str = "cu
         if not (q[0] < q[2] and q[1] < q[3]):
             raise ValueError(f"key 'rectangles[{i}]': need x1 < x2 and y1 < y2, got {q}")
         rects.append(q)
-    robot = {**ROBOT_DEFAULTS, **{k: v for k, v in (robot or {}).items() if k in ROBOT_DEFAULTS}}
+    base = defaults("robot")  # the packaged config's robot, under the given config's
+    robot = {**base, **{k: v for k, v in (robot or {}).items() if k in base}}
     vals = {k: _number(d.get(k, robot.get(k, GOAL_TOL)), k, positive=True)
             for k in ("goal_tol", "body_radius", "u_max", "dt")}
     horizon = d.get("horizon", robot["horizon"])

@@ -28,11 +28,15 @@ def write(path, data) -> str:
     return str(path)
 
 
-def test_a_scenario_file_reads_with_defaults_and_reference(tmp_path):
+def test_a_scenario_file_reads_with_defaults_and_reference(tmp_path, paper_cfg):
     sc, = load_scenario_file(write(tmp_path / "corridor.yaml", GOOD))
     assert sc.instance_id == "corridor" and sc.family == "custom"
     assert sc.bounds == (0, 6, 0, 10) and sc.obstacles.shape == (2, 4)
-    assert (sc.goal_tol, sc.body_radius, sc.u_max, sc.dt, sc.horizon) == (0.5, 0.25, 3.0, 0.075, 900)
+    # without a config: config/config.yaml's robot section
+    robot = paper_cfg["robot"]
+    assert sc.goal_tol == 0.5
+    assert (sc.body_radius, sc.u_max, sc.dt, sc.horizon) == (robot["body_radius"], robot["u_max"], robot["dt"],
+                                                             robot["horizon"])
     assert sc.drift.regime == "rotate_ccw" and sc.drift.omega == 0.5
     assert math.isfinite(sc.ref_length) and sc.ref_length > np.linalg.norm(sc.goal - sc.start) - 1e-9
     assert math.isfinite(sc.difficulty) and sc.difficulty > 0
