@@ -1,4 +1,4 @@
-"""S1 network: the appendix architecture, the fast inference path, checkpoints."""
+"""S1 network (torch, training): the appendix architecture, dropout, checkpoints."""
 from __future__ import annotations
 
 import torch
@@ -33,15 +33,6 @@ def test_architecture_matches_the_appendix():
     assert (m.sit.out_features, m.dyn.out_features, m.goal.out_features) == (128, 128, 64)
     out = m(*_inputs())
     assert out.shape == (5, 2) and torch.isfinite(out).all()
-
-
-def test_frozen_inference_equals_forward():
-    m = _model()
-    ctx, sit, dyn, goal = _inputs(3)
-    with torch.no_grad():
-        ref = m.delta_u(m(ctx, sit, dyn, goal))
-        fast = m.frozen_delta_u()(ctx, dyn, goal, m.encode_situation(sit))
-    torch.testing.assert_close(fast, ref, rtol=1e-5, atol=1e-6)
 
 
 def test_dropout_only_in_training_mode():

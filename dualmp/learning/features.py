@@ -26,10 +26,10 @@ robot sits on the goal.
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any, NamedTuple
 
 import numpy as np
-import torch
 
 from ..dynamics import drift_np, drift_torch
 from ..scenario import Scenario
@@ -56,7 +56,10 @@ class Features(NamedTuple):
 # Every function here runs on numpy arrays (run time: a few µs per op) and on
 # torch tensors (training, differentiable rollout) with the same code.
 def _xp(a):
-    return torch if isinstance(a, torch.Tensor) else np
+    """torch for torch tensors, else numpy; torch is looked up, never imported (run-time
+    jobs read S1 without it, and a torch tensor exists only where torch is loaded)."""
+    torch = sys.modules.get("torch")
+    return torch if torch is not None and isinstance(a, torch.Tensor) else np
 
 
 def to_local(v, heading):
@@ -100,7 +103,7 @@ def compute_features(hist, goal, coef, static) -> Features:
     L = hist.shape[1]
     x = hist[:, -1]
     h = heading_of(hist, goal)
-    drift = drift_torch(x, coef) if xp is torch else drift_np(x, coef)
+    drift = drift_torch(x, coef) if xp is not np else drift_np(x, coef)
     # one rotation for the context, the drift and the goal vector
     loc = to_local(xp.concatenate([hist - x[:, None, :], drift[:, None, :], (goal - x)[:, None, :]], 1), h)
     dyn = xp.concatenate([loc[:, L], static, h], -1)

@@ -17,54 +17,17 @@ outputs a *normalised* control change Δu in the local frame; ``delta_u``
 de-normalises it.  The caller adds it (rotated to the world frame) to the
 previous control (docs/spec.md §S1 policy).
 
-The forward pass calls ``torch.nn.functional`` on the parameters directly:
-at batch one, per-module call overhead dominates eager inference.
+This module trains; run-time S1 runs the same weights through the numpy
+forward pass of ``numpy_policy`` (no torch import, a fraction of eager
+torch's per-call overhead at batch one).
 """
 from __future__ import annotations
-
-from dataclasses import asdict, dataclass, fields
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .features import CONTEXT_LEN, DYN_DIM, GRID_N
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    context_len: int = CONTEXT_LEN
-    grid_n: int = GRID_N
-    dyn_dim: int = DYN_DIM
-    goal_dim: int = 2
-    conv_channels: tuple[int, int, int] = (64, 128, 128)
-    kernel: int = 3
-    sit_width: int = 128
-    dyn_width: int = 128
-    goal_width: int = 64
-    hidden: int = 256
-    dropout: float = 0.05
-    hold: int = 4  # steps each action is held at run time (also defines the Δu target)
-
-    @property
-    def head_in(self) -> int:
-        return self.conv_channels[-1] + self.sit_width + self.dyn_width + self.goal_width
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["conv_channels"] = list(self.conv_channels)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
-        known = {f.name for f in fields(cls)}
-        kw = {k: v for k, v in d.items() if k in known}
-        if "conv_channels" in kw:
-            kw["conv_channels"] = tuple(int(c) for c in kw["conv_channels"])
-        return cls(**kw)
-
-
-NORM_KEYS = ("ctx_mean", "ctx_std", "dyn_mean", "dyn_std", "goal_mean", "goal_std", "du_mean", "du_std")
+from .architecture import NORM_KEYS, ModelConfig
 
 
 class S1Policy(nn.Module):
@@ -128,30 +91,3 @@ class S1Policy(nn.Module):
     def delta_u(self, out: torch.Tensor) -> torch.Tensor:
         """De-normalise the network output to a local-frame control change."""
         return out * self.du_std + self.du_mean
-
-    def frozen_delta_u(self):
-        """A closure (ctx, dyn, goal, sit_code) → de-normalised Δu, equal to
-        ``delta_u(forward(...))`` in eval mode, with the weights captured as
-        locals: it skips ``nn.Module.__getattr__`` on every access, which is a
-        large share of batch-one inference time.  Rebuild it after the weights change."""
-        w = [t.detach() for t in (self.conv1.weight, self.conv1.bias, self.conv2.weight, self.conv2.bias,
-                                  self.conv3.weight, self.conv3.bias, self.dyn.weight, self.dyn.bias,
-                                  self.goal.weight, self.goal.bias, self.head1.weight, self.head1.bias,
-                                  self.head2.weight, self.head2.bias, self.head3.weight, self.head3.bias)]
-        c1w, c1b, c2w, c2b, c3w, c3b, dw, db, gw, gb, h1w, h1b, h2w, h2b, h3w, h3b = w
-        ctx_mean, ctx_std = self.ctx_mean.clone(), self.ctx_std.clone()
-        dyn_mean, dyn_std = self.dyn_mean.clone(), self.dyn_std.clone()
-        goal_mean, goal_std = self.goal_mean.clone(), self.goal_std.clone()
-        du_mean, du_std = self.du_mean.clone(), self.du_std.clone()
-        p1, p2, p3 = self.conv1.padding, self.conv2.padding, self.conv3.padding
-        relu, conv, lin, cat = F.relu, F.conv1d, F.linear, torch.cat
-
-        def fn(ctx: torch.Tensor, dyn: torch.Tensor, goal: torch.Tensor, sit_code: torch.Tensor) -> torch.Tensor:
-            x = ((ctx - ctx_mean) / ctx_std).transpose(1, 2)
-            x = relu(conv(relu(conv(relu(conv(x, c1w, c1b, padding=p1)), c2w, c2b, padding=p2)), c3w, c3b, padding=p3))
-            d = relu(lin((dyn - dyn_mean) / dyn_std, dw, db))
-            g = relu(lin((goal - goal_mean) / goal_std, gw, gb))
-            h = cat([x.mean(dim=-1), sit_code, d, g], dim=1)
-            return lin(relu(lin(relu(lin(h, h1w, h1b)), h2w, h2b)), h3w, h3b) * du_std + du_mean
-
-        return fn

@@ -35,8 +35,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from ..io import CorruptFileError, atomic_path
+from ..io import atomic_path
 from ..scenario import Scenario
+from .checkpoint import FORMAT, FORMAT_VERSION, check_format, corrupt, missing
 from .demos import DEMO_COLUMNS
 from .features import CONTEXT_LEN, compute_features, history_windows, situation_grid, static_dynamics, to_local
 from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, apply_policy, policy_rollout,
@@ -46,8 +47,6 @@ from .ood import fit_profile
 from ..dynamics import step_torch
 from ..progress import Progress
 
-FORMAT = "dualmp-s1-policy"
-FORMAT_VERSION = 1
 
 DEFAULT_TRAIN_CONFIG: dict = {
     "epochs": 35,
@@ -463,25 +462,16 @@ def save_checkpoint(ckpt: dict, path: str | Path) -> None:
         torch.save(ckpt, tmp)
 
 
-class CheckpointError(CorruptFileError):
-    """A checkpoint file that is missing, unreadable or not a dualmp S1 policy."""
-
-
 def load_checkpoint(path: str | Path) -> dict:
-    """Load with ``weights_only=True`` and check the format; CheckpointError names the file."""
+    """Load with ``weights_only=True`` (tensors as torch tensors, for training) and check the
+    format; CheckpointError names the file.  Run-time S1 reads with ``checkpoint.read_checkpoint``."""
     path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist")
+    missing(path)
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # truncated zip, foreign pickle, ...: torch raises many kinds
-        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file ({detail[:200]})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a dualmp S1 checkpoint")
-    if int(ckpt.get("format_version", -1)) != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint format version {ckpt.get('format_version')} != {FORMAT_VERSION}")
-    return ckpt
+        raise corrupt(path, exc) from None
+    return check_format(ckpt, path)
 
 
 def model_from_checkpoint(ckpt: dict | str | Path) -> S1Policy:

@@ -65,14 +65,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from ..geometry import in_bounds, segments_clear_of_rects
 from ..scenario import Scenario
+from ..learning.checkpoint import read_checkpoint
 from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_control, situation_grid,
                                   static_dynamics, window_features_into)
-from ..learning.model import S1Policy
-from ..learning.train import load_checkpoint, model_from_checkpoint
+from ..learning.numpy_policy import NumpyPolicy
 from .base import LoopSettings, Rollout
 
 CLEARANCE_EPS = 1e-9
@@ -330,16 +329,15 @@ class NeuralPlanner:
                  progress_distance: float = 0.25, escape: bool = True, capture_radius: float = 0.0,
                  comfort_margin: float = 0.0, comfort_patience: int | None = None) -> None:
         self.ood_profile: dict | None = None  # the training instances' profile (learning.ood), if stored
-        if isinstance(model, S1Policy):
-            self.model = model.eval()
-        else:
-            ckpt = load_checkpoint(model) if isinstance(model, (str, Path)) else model
-            self.model = model_from_checkpoint(ckpt)
+        if hasattr(model, "state_dict"):  # an S1Policy (torch) in memory: its current weights
+            self.policy = NumpyPolicy(model.state_dict(), model.cfg)
+        else:  # a checkpoint file (read without torch) or a checkpoint dict
+            ckpt = read_checkpoint(model) if isinstance(model, (str, Path)) else model
+            self.policy = NumpyPolicy.from_checkpoint(ckpt)
             self.ood_profile = ckpt.get("ood")
-        self.hold = int(hold or self.model.cfg.hold)
-        self.L = self.model.cfg.context_len
+        self.hold = int(hold or self.policy.cfg.hold)
+        self.L = self.policy.cfg.context_len
         self.settings = settings or LoopSettings()
-        self._net = self.model.frozen_delta_u()
         self.progress_window = int(progress_window) if progress_window else H_NEVER
         self.progress_distance = float(progress_distance)
         if not capture_radius >= 0:
@@ -353,11 +351,10 @@ class NeuralPlanner:
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
         self.escape = bool(escape)
-        cfg = self.model.cfg
+        cfg = self.policy.cfg
         self._np_ctx = np.zeros((1, cfg.context_len, 2), dtype=np.float32)
         self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
         self._np_goal = np.zeros((1, cfg.goal_dim), dtype=np.float32)
-        self._t_ctx, self._t_dyn, self._t_goal = (torch.from_numpy(a) for a in (self._np_ctx, self._np_dyn, self._np_goal))
 
     def ood_score(self, scenario: Scenario) -> float:
         """How far the instance lies outside the training instances (``learning.ood.score``:
@@ -372,11 +369,8 @@ class NeuralPlanner:
     # ------------------------------------------------------------ per scenario
     def _prepare(self, scenario: Scenario) -> dict:
         def make() -> dict:
-            with torch.inference_mode():
-                sit = torch.as_tensor(situation_grid(scenario, self.model.cfg.grid_n), dtype=torch.float32)[None]
-                sit_code = self.model.encode_situation(sit)
             return {
-                "sit_code": sit_code,
+                "sit_code": self.policy.encode_situation(situation_grid(scenario, self.policy.cfg.grid_n)),
                 "goal": scenario.goal[None].astype(float),
                 "coef": scenario.coef[None].astype(float),
                 "static": static_dynamics(scenario)[None].astype(float),
@@ -391,8 +385,8 @@ class NeuralPlanner:
 
     def _propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> tuple[float, float]:
         """``propose`` as two floats.  The features are written straight into fixed float32
-        buffers that the torch tensors share, by ``window_features_into`` (bit-identical
-        to ``compute_features``, ~7× faster); with ``trace`` on, by ``compute_features``."""
+        buffers by ``window_features_into`` (bit-identical to ``compute_features``, ~7×
+        faster); with ``trace`` on, by ``compute_features``."""
         if self.trace is None:
             c, s = window_features_into(hist, prep["goal"][0], prep["coef"][0], prep["static"][0],
                                         self._np_ctx, self._np_dyn, self._np_goal)
@@ -403,8 +397,7 @@ class NeuralPlanner:
             np.copyto(self._np_dyn, f.dyn)
             np.copyto(self._np_goal, f.goal)
             c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
-        with torch.inference_mode():
-            du = self._net(self._t_ctx, self._t_dyn, self._t_goal, prep["sit_code"]).tolist()[0]
+        du = self.policy.delta_u(self._np_ctx, self._np_dyn, self._np_goal, prep["sit_code"])[0].tolist()
         return u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]
 
     # ------------------------------------------------------------ rollout
