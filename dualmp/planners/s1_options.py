@@ -1,7 +1,7 @@
 """The S1 planner's run-time options (config ``s1.planner``), without torch.
 
 A module of its own so that resolving the configuration registry at DAG build,
-and checking a config, never import torch (``planners/neural.py`` does).  The
+and checking a config, import no planner code.  The
 defaults are the packaged config's (``config.defaults("s1.planner")``), the
 value checks the schema's: ``S1Options.from_config()`` is what a planner built
 from the shipped config/config.yaml gets.
