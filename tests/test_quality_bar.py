@@ -206,7 +206,8 @@ def test_invalid_quality_settings():
 
 
 def test_detour_monitor_stops_wandering_but_not_a_detour_along_the_route():
-    from dualmp.planners.handover import DetourMonitor, RouteProgress
+    from dualmp.planners.handover import DetourMonitor
+    from dualmp.routing import RouteProgress
 
     route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])  # 20 m with a corner
     along = DetourMonitor(RouteProgress(route), 0.6, route[0])

@@ -21,6 +21,7 @@ class ModelConfig:
     hidden: int = 256
     dropout: float = 0.05
     hold: int = 4  # steps each action is held at run time (also defines the Δu target)
+    subgoal: float = 0.0  # (ours) m: the goal input is the point this far ahead along the guidance route (0: the goal)
 
     @property
     def head_in(self) -> int:

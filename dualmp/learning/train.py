@@ -44,6 +44,7 @@ from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, ap
                      rollout_terms, supervised_terms, weighted_sum)
 from .model import ModelConfig, S1Policy
 from .ood import fit_profile
+from .subgoal import trajectory_subgoals
 from ..dynamics import step_torch
 from ..progress import Progress
 
@@ -92,7 +93,7 @@ class DemoTensors:
     x_next: torch.Tensor  # (N, 2)
     u: torch.Tensor  # (N, 2)
     u_prev: torch.Tensor  # (N, 2) control `hold` steps earlier (0 before the start)
-    goal: torch.Tensor
+    goal: torch.Tensor  # (N, 2) the goal input: the goal, or the route sub-goal (ModelConfig.subgoal)
     coef: torch.Tensor  # (N, 6)
     static: torch.Tensor  # (N, 9)
     dt: torch.Tensor  # (N, 1)
@@ -120,8 +121,9 @@ def _trajectory_keys(df: pd.DataFrame) -> pd.Series:
 
 
 def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: int,
-                  context_len: int = CONTEXT_LEN) -> DemoTensors:
-    """Validate the rows (contiguous steps, x_next = next x) and build tensors."""
+                  context_len: int = CONTEXT_LEN, subgoal: float = 0.0) -> DemoTensors:
+    """Validate the rows (contiguous steps, x_next = next x) and build tensors.  With
+    ``subgoal`` > 0 each row's goal is the route-conditioned sub-goal (``subgoal.py``)."""
     missing = [c for c in DEMO_COLUMNS if c not in demos_df.columns]
     if missing:
         raise ValueError(f"demonstrations lack the columns: {', '.join(missing)}")
@@ -133,7 +135,7 @@ def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: 
         raise ValueError(f"demonstrations reference {len(unknown)} unknown instances, e.g. {unknown[:3]}")
     scen_ids = sorted(set(df["instance_id"].astype(str)))
     scen_index = {k: i for i, k in enumerate(scen_ids)}
-    parts: dict[str, list] = {k: [] for k in ("hist", "x", "xn", "u", "up", "scen", "traj", "step", "w")}
+    parts: dict[str, list] = {k: [] for k in ("hist", "x", "xn", "u", "up", "scen", "traj", "step", "w", "goal")}
     for ti, (key, g) in enumerate(df.groupby("_key", sort=True)):
         steps = g["step"].to_numpy()
         if not np.array_equal(steps, np.arange(len(g))):
@@ -155,11 +157,13 @@ def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: 
         parts["traj"].append(np.full(len(g), ti))
         parts["step"].append(steps)
         parts["w"].append(g["sample_weight"].to_numpy(float) if "sample_weight" in g else np.ones(len(g)))
+        sc = scenarios[str(g["instance_id"].iloc[0])]
+        parts["goal"].append(trajectory_subgoals(sc, xs, subgoal) if subgoal > 0 else np.repeat(sc.goal[None], len(g), 0))
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     scs = [scenarios[k] for k in scen_ids]
     si = cat["scen"]
     per = lambda f: np.array([f(s) for s in scs])  # noqa: E731
-    goal, coef = per(lambda s: s.goal), per(lambda s: s.coef)
+    coef = per(lambda s: s.coef)
     static = np.stack([static_dynamics(s) for s in scs])
     dt, um, rad = per(lambda s: s.dt), per(lambda s: s.u_max), per(lambda s: s.body_radius)
     mmax = max(1, max(len(s.obstacles) for s in scs))
@@ -172,7 +176,7 @@ def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: 
     inst = np.array(scen_ids, dtype=object)[si]
     return DemoTensors(
         hist=f32(cat["hist"]), x=f32(cat["x"]), x_next=f32(cat["xn"]), u=f32(cat["u"]), u_prev=f32(cat["up"]),
-        goal=f32(goal[si]), coef=f32(coef[si]), static=f32(static[si]),
+        goal=f32(cat["goal"]), coef=f32(coef[si]), static=f32(static[si]),
         dt=f32(dt[si])[:, None], u_max=f32(um[si])[:, None], radius=f32(rad[si])[:, None],
         scen=torch.as_tensor(si, dtype=torch.long), traj=cat["traj"], step=cat["step"], weight=cat["w"],
         instance=inst, sit=f32(np.stack([situation_grid(s) for s in scs])), rects=f32(rects),
@@ -287,7 +291,7 @@ def evaluate_model(model: S1Policy | dict | str | Path, demos_df: pd.DataFrame, 
     if not isinstance(model, S1Policy):
         model = model_from_checkpoint(model)
     was_training = model.training
-    d = prepare_demos(demos_df, scenarios, model.cfg.hold, model.cfg.context_len)
+    d = prepare_demos(demos_df, scenarios, model.cfg.hold, model.cfg.context_len, model.cfg.subgoal)
     _precompute_features(d)
     rows = np.arange(len(d.x))
     starts = rollout_starts(d, rows, int(cfg["rollout_horizon"]))
@@ -326,7 +330,7 @@ def train_model(
         model = S1Policy(ModelConfig.from_dict(cfg["model"]))
     mcfg = model.cfg
 
-    d = prepare_demos(demos_df, scenarios, mcfg.hold, mcfg.context_len)
+    d = prepare_demos(demos_df, scenarios, mcfg.hold, mcfg.context_len, mcfg.subgoal)
     _precompute_features(d)
     tr_rows, va_rows = split_by_instance(d.instance, float(cfg["val_fraction"]), seed)
     if len(tr_rows) == 0:

@@ -49,8 +49,8 @@ import pandas as pd
 from ..metrics import correctness, quality, verify
 from ..scenario import Scenario
 from ..rollout import Rollout
-from ..routing import guidance_route
-from .handover import (DETOUR_REASON, DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index,
+from ..routing import RouteProgress, guidance_route
+from .handover import (DETOUR_REASON, DeadlineMonitor, DetourMonitor, RouteMonitor, deadline_index,
                        handover_index, residual_scenario, verified_prefix)
 from .polish import PolishSettings, polish
 from .portfolio import Portfolio

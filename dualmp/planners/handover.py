@@ -24,52 +24,10 @@ import numpy as np
 
 from ..geometry import in_bounds, segment_rect_distance
 from ..metrics import verify
-from ..routing import Route, arc_lengths, point_at, project_window
+from ..routing import Route, RouteProgress
 from ..scenario import Scenario
 
 DETOUR_REASON = "MC: projected eta_path"  # how a DetourMonitor's stop reason begins
-REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
-
-
-class RouteProgress:
-    """Arc length along a route of a moving point, tracked so that a route
-    folding back on itself is not skipped ahead: a window of 1 m back / 3 m
-    ahead, widened to the whole forward route when the point is more than
-    ``REPROJECT_DISTANCE`` from the window (S1 took another way round)."""
-
-    def __init__(self, points: np.ndarray, s0: float = 0.0) -> None:
-        self.points = np.asarray(points, dtype=float).reshape(-1, 2)
-        if len(self.points) < 2:
-            self.points = np.vstack([self.points, self.points[-1:]])
-        self.cum = arc_lengths(self.points)
-        self.s = float(s0)
-
-    def at(self, s0: float) -> "RouteProgress":
-        """A fresh tracker on the same route from arc length s0 (the arrays are shared)."""
-        t = RouteProgress.__new__(RouteProgress)
-        t.points, t.cum, t.s = self.points, self.cum, float(s0)
-        return t
-
-    @property
-    def length(self) -> float:
-        return float(self.cum[-1])
-
-    def update(self, x) -> float:
-        x = np.asarray(x, dtype=float)
-        s, d = project_window(self.points, self.cum, x, self.s, 1.0, 3.0)
-        if d > REPROJECT_DISTANCE:
-            s2, d2 = project_window(self.points, self.cum, x, self.s, 1.0, math.inf)
-            if d2 < d:
-                s = s2
-        self.s = s
-        return s
-
-    def along(self, states: np.ndarray) -> np.ndarray:
-        """The tracked arc length at every state (advances the tracker)."""
-        return np.array([self.update(x) for x in np.asarray(states, dtype=float).reshape(-1, 2)])
-
-    def point(self, s: float) -> np.ndarray:
-        return point_at(self.points, float(s), self.cum)
 
 
 class RouteMonitor:

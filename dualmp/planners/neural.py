@@ -73,6 +73,7 @@ from ..learning.checkpoint import read_checkpoint
 from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_control, situation_grid,
                                   static_dynamics, window_features_into)
 from ..learning.numpy_policy import NumpyPolicy
+from ..learning.subgoal import SubgoalTracker
 from .base import LoopSettings, Rollout
 from .s1_options import S1Options
 
@@ -381,19 +382,21 @@ class NeuralPlanner:
         # keyed by this planner (a process-wide counter): another model must not reuse the code
         return scenario.cached(f"s1_runtime_{self._token}", make)
 
-    def propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
-        """The network's control for the window hist (L, 2): u_prev + Δu (world frame)."""
-        return np.array(self._propose(prep, hist, u_prev))
+    def propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray, goal: np.ndarray | None = None) -> np.ndarray:
+        """The network's control for the window hist (L, 2): u_prev + Δu (world frame).
+        ``goal``: the goal input (the route sub-goal of a route-conditioned model), else the goal."""
+        return np.array(self._propose(prep, hist, u_prev, goal))
 
-    def _propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray) -> tuple[float, float]:
+    def _propose(self, prep: dict, hist: np.ndarray, u_prev: np.ndarray,
+                 goal: np.ndarray | None = None) -> tuple[float, float]:
         """``propose`` as two floats.  The features are written straight into fixed float32
         buffers by ``window_features_into`` (bit-identical to ``compute_features``, ~7×
         faster); with ``trace`` on, by ``compute_features``."""
         if self.trace is None:
-            c, s = window_features_into(hist, prep["goal"][0], prep["coef"][0], prep["static"][0],
+            c, s = window_features_into(hist, prep["goal"][0] if goal is None else goal, prep["coef"][0], prep["static"][0],
                                         self._np_ctx, self._np_dyn, self._np_goal)
         else:
-            f = compute_features(hist[None], prep["goal"], prep["coef"], prep["static"])
+            f = compute_features(hist[None], prep["goal"] if goal is None else goal[None], prep["coef"], prep["static"])
             self.trace.append(f)
             np.copyto(self._np_ctx, f.ctx)
             np.copyto(self._np_dyn, f.dyn)
@@ -466,6 +469,8 @@ class NeuralPlanner:
         interventions = evals = captured = 0
         cap2 = self.capture_radius ** 2
         goal2 = sc.goal[None].astype(float)
+        lookahead = self.policy.cfg.subgoal  # (ours) a route-conditioned model steers at a sub-goal
+        carrot = SubgoalTracker(sc, lookahead) if lookahead > 0 else None
         capturing = False
         comfort, comfort_moved = self.comfort_margin > 0.0, None
         cpat = self.comfort_patience
@@ -492,7 +497,7 @@ class NeuralPlanner:
                 capturing = (cap2 > 0.0 and (x0 - gx) ** 2 + (x1 - gy) ** 2 <= cap2
                              and bool(filt.admissible(np.array([x0, x1]), goal2, np.array([dx]))[0]))
                 if not capturing:
-                    p0, p1 = propose(prep, win[t:t + L], u_prev)
+                    p0, p1 = propose(prep, win[t:t + L], u_prev, None if carrot is None else carrot((x0, x1)))
                     ux, uy = min(um, max(-um, p0)), min(um, max(-um, p1))
                     evals += 1
             if capturing:  # the drift-compensating goal-directed control, fresh every step

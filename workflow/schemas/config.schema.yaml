@@ -331,7 +331,7 @@ properties:
           model:
             type: object
             additionalProperties: false
-            description: "fields of dualmp.learning.model.ModelConfig"
+            description: "fields of dualmp.learning.architecture.ModelConfig"
             properties:
               context_len: {type: integer, minimum: 1}
               grid_n: {type: integer, minimum: 1}
@@ -349,6 +349,10 @@ properties:
               hidden: {type: integer, minimum: 1}
               dropout: {type: number, minimum: 0, exclusiveMaximum: 1}
               hold: {type: integer, minimum: 1}
+              subgoal:
+                type: number
+                minimum: 0
+                description: "(ours) m: the goal input is the point this far ahead along the guidance route (0: the goal, the paper)"
   continual:
     type: object
     additionalProperties: false
