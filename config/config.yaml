@@ -110,6 +110,12 @@ s1:
     capture_radius: 4.0  # (ours) within 4 m of the goal and in clear view of it, steer straight in (0: off, the paper)
     # escape (ours, NeuralPlanner default true): the filter's last tier, full-authority
     # controls in 16 directions; false gives the paper's tiers
+  # (ours) the route follower, S1 with no learning (dualmp.planners.follower, planner RF):
+  # steer at `speed` towards the point `lookahead` ahead on the guidance route, drift cancelled
+  follower:
+    speed: 1.0
+    lookahead: 0.3
+    hold: 1
   # (ours, docs/deviations.md) DAgger on the train split before evaluation: S1 is rolled
   # out on the train instances, its rejected rollouts are relabelled by its teacher from
   # `states` states evenly spaced along them, and the model is fine-tuned on the

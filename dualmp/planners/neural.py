@@ -340,8 +340,17 @@ class NeuralPlanner:
             ckpt = read_checkpoint(model) if isinstance(model, (str, Path)) else model
             self.policy = NumpyPolicy.from_checkpoint(ckpt)
             self.ood_profile = ckpt.get("ood")
-        self.hold = int(hold or self.policy.cfg.hold)
-        self.L = self.policy.cfg.context_len
+        self._configure(options, int(hold or self.policy.cfg.hold), self.policy.cfg.context_len, settings)
+        self.lookahead = self.policy.cfg.subgoal  # (ours) a route-conditioned model steers at a sub-goal
+        cfg = self.policy.cfg
+        self._np_ctx = np.zeros((1, cfg.context_len, 2), dtype=np.float32)
+        self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
+        self._np_goal = np.zeros((1, cfg.goal_dim), dtype=np.float32)
+
+    def _configure(self, options: S1Options, hold: int, context_len: int, settings: LoopSettings | None) -> None:
+        """The rollout loop's settings, shared by every S1 that runs through it."""
+        self.hold = hold
+        self.L = context_len
         self.settings = settings or LoopSettings()
         self.options = options
         self.progress_window = int(options.progress_window) if options.progress_window else H_NEVER
@@ -354,10 +363,6 @@ class NeuralPlanner:
         self.trace: list | None = None  # set to [] to record the run-time features of every query
         self._token = next(_TOKENS)
         self.escape = bool(options.escape)
-        cfg = self.policy.cfg
-        self._np_ctx = np.zeros((1, cfg.context_len, 2), dtype=np.float32)
-        self._np_dyn = np.zeros((1, cfg.dyn_dim), dtype=np.float32)
-        self._np_goal = np.zeros((1, cfg.goal_dim), dtype=np.float32)
 
     def ood_score(self, scenario: Scenario) -> float:
         """How far the instance lies outside the training instances (``learning.ood.score``:
@@ -469,8 +474,7 @@ class NeuralPlanner:
         interventions = evals = captured = 0
         cap2 = self.capture_radius ** 2
         goal2 = sc.goal[None].astype(float)
-        lookahead = self.policy.cfg.subgoal  # (ours) a route-conditioned model steers at a sub-goal
-        carrot = SubgoalTracker(sc, lookahead) if lookahead > 0 else None
+        carrot = SubgoalTracker(sc, self.lookahead) if self.lookahead > 0 else None
         capturing = False
         comfort, comfort_moved = self.comfort_margin > 0.0, None
         cpat = self.comfort_patience

@@ -274,6 +274,15 @@ properties:
     additionalProperties: false
     required: [train]
     properties:
+      follower:
+        type: object
+        additionalProperties: false
+        required: [speed, lookahead, hold]
+        description: "(ours) the route follower, S1 with no learning (dualmp.planners.follower.FollowerSettings)"
+        properties:
+          speed: {type: number, exclusiveMinimum: 0, description: "m/s along the guidance route"}
+          lookahead: {type: number, exclusiveMinimum: 0, description: "m: the carrot's distance ahead of the robot's projection"}
+          hold: {type: integer, minimum: 1, description: "steps each control is held"}
       planner:
         type: object
         additionalProperties: false
