@@ -1,14 +1,18 @@
-"""The core record every planner returns, and the guarded call that never raises.
+"""The core record every planner returns, the guarded call that never raises, and
+where a rejected rollout may be resumed.
 
 Lives below ``planners/`` and ``learning/`` (both use it; it uses neither), so
 that the batch layer, DAgger and the metacognitive controller share one
-definition of "what a planning call returns" and "how a failing call is
-turned into a failure record with its reason".
+definition of "what a planning call returns", "how a failing call is turned
+into a failure record with its reason", and "how much of a rejected rollout is
+a valid beginning of a plan" (``verified_prefix``; ``residual_scenario``: the
+same query from a new start, with the guidance route seeded from the original
+one, since routing on LSM costs ~50 ms per query).
 """
 from __future__ import annotations
 
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import signal
 import threading
@@ -18,6 +22,9 @@ from typing import Any, Iterator, Protocol
 
 import numpy as np
 
+from .geometry import in_bounds, segment_rect_distance
+from .metrics import verify
+from .routing import Route
 from .scenario import Scenario
 
 STATUSES = ("reached", "collided", "timeout", "stalled", "infeasible", "error")
@@ -63,6 +70,17 @@ class Planner(Protocol):
     name: str
 
     def plan(self, scenario: Scenario, budget_s: float = 60.0, warm_start: np.ndarray | None = None) -> Rollout:
+        ...
+
+
+class RouteTracker(Protocol):
+    """Arc length along a route (``planners.handover.RouteProgress``): what
+    ``residual_scenario`` reads to seed the rest of the route."""
+
+    points: np.ndarray  # (N, 2) route vertices
+    cum: np.ndarray  # (N,) arc length at each vertex
+
+    def point(self, s: float) -> np.ndarray:
         ...
 
 
@@ -130,3 +148,42 @@ def _solve_one(planner, sc: Scenario, budget_s: float) -> Rollout:
         return failure_rollout(sc, name, "error", f"planner returned {type(ro).__name__}, not a Rollout",
                                time.perf_counter() - t0)
     return ro
+
+
+def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
+    """Index of the last state up to which every segment keeps the disc clear
+    and inside the workspace: the strict verifier's first failing segment."""
+    s = np.asarray(states, dtype=float).reshape(-1, 2)
+    first = verify(sc, s).first_collision
+    return first if first >= 0 else len(s) - 1
+
+
+def residual_scenario(sc: Scenario, start: np.ndarray, horizon: int, progress: RouteTracker | None = None,
+                      s_at: float | None = None, route: Route | None = None,
+                      key_clearance: float | None = None) -> Scenario:
+    """The query from ``start`` with ``horizon`` steps left.  With the original
+    guidance ``route`` (asked for at ``key_clearance``; ``progress`` tracks it,
+    ``s_at`` = the start's arc length), the rest of that route is seeded as the
+    new query's guidance route when the joining segment keeps the route's own
+    clearance, so S2 does not search again."""
+    sub = replace(sc, start=np.asarray(start, dtype=float).copy(), horizon=int(horizon), _cache={},
+                  difficulty=math.nan, ref_length=math.nan)
+    if progress is None or s_at is None or route is None or key_clearance is None:
+        return sub
+    clearance = float(route.clearance)
+    x = sub.start
+    cum = progress.cum
+    rest = progress.points[cum > s_at + 1e-9]
+    join = progress.point(s_at)
+    pts = np.vstack([x[None], join[None], rest]) if np.linalg.norm(join - x) > 1e-9 else np.vstack([x[None], rest])
+    if len(pts) < 2:
+        return sub
+    if len(sc.obstacles):
+        seg = segment_rect_distance(pts[:-1], pts[1:], sc.obstacles).min(axis=1)
+        if seg.min() < clearance - 1e-9:  # the join is not clear at the route's clearance
+            return sub
+    if not in_bounds(pts, sc.bounds).all():
+        return sub
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    sub._cache[f"guidance_route_{key_clearance:.4f}"] = Route(pts, length, clearance)
+    return sub

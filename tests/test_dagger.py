@@ -12,7 +12,7 @@ from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSetti
                                     relabel_steps)
 from dualmp.metrics import verify
 from dualmp.planners.cbf import CBFPlanner
-from dualmp.planners.handover import verified_prefix
+from dualmp.rollout import verified_prefix
 
 from test_handover import Greedy, scenario
 

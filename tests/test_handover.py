@@ -13,8 +13,8 @@ from dualmp.metrics import difficulty, verify
 from dualmp.planners.base import Rollout
 from dualmp.planners.cbf import CBFPlanner
 from dualmp.planners.dual import DualPlanner
-from dualmp.planners.handover import (DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index, residual_scenario,
-                                      verified_prefix)
+from dualmp.planners.handover import DeadlineMonitor, RouteMonitor, RouteProgress, deadline_index, handover_index
+from dualmp.rollout import residual_scenario, verified_prefix
 from dualmp.routing import guidance_route
 
 from conftest import box_scenario

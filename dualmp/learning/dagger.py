@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import evaluate_rollout
-from ..planners.handover import residual_scenario, verified_prefix
+from ..rollout import residual_scenario, verified_prefix
 from ..scenario import Scenario
 from .demos import DEMO_COLUMNS, demo_rows
 

@@ -48,10 +48,10 @@ import pandas as pd
 
 from ..metrics import correctness, quality, verify
 from ..scenario import Scenario
-from ..rollout import Rollout
+from ..rollout import Rollout, residual_scenario, verified_prefix
 from ..routing import guidance_route
 from .handover import (DETOUR_REASON, DeadlineMonitor, DetourMonitor, RouteMonitor, RouteProgress, deadline_index,
-                       handover_index, residual_scenario, verified_prefix)
+                       handover_index)
 from .polish import PolishSettings, polish
 from .portfolio import Portfolio
 

@@ -11,21 +11,17 @@ not depend on which systems are paired:
   route (not distance to the goal, which detours such as wall gaps do not
   reduce), so a stuck S1 stops within ``window`` steps instead of running to
   its stall detector or horizon;
-* ``verified_prefix`` / ``handover_index``: where to cut a rejected S1 rollout;
-* ``residual_scenario``: the same query from a new start, with the guidance
-  route seeded from the original one (routing on LSM costs ~50 ms per query).
+* ``handover_index`` / ``deadline_index``: where to cut a rejected S1 rollout
+  (within its ``rollout.verified_prefix``; S2 then solves the
+  ``rollout.residual_scenario`` from the cut).
 """
 from __future__ import annotations
 
-from dataclasses import replace
 import math
 
 import numpy as np
 
-from ..geometry import in_bounds, segment_rect_distance
-from ..metrics import verify
-from ..routing import Route, arc_lengths, point_at, project_window
-from ..scenario import Scenario
+from ..routing import arc_lengths, point_at, project_window
 
 DETOUR_REASON = "MC: projected eta_path"  # how a DetourMonitor's stop reason begins
 REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
@@ -171,14 +167,6 @@ class DetourMonitor:
         return ""
 
 
-def verified_prefix(sc: Scenario, states: np.ndarray) -> int:
-    """Index of the last state up to which every segment keeps the disc clear
-    and inside the workspace: the strict verifier's first failing segment."""
-    s = np.asarray(states, dtype=float).reshape(-1, 2)
-    first = verify(sc, s).first_collision
-    return first if first >= 0 else len(s) - 1
-
-
 def handover_index(progress_along: np.ndarray, last_ok: int, backoff: int, tol: float = 0.05) -> int:
     """Where S2 takes over: the first state (within the verified prefix) that
     reached the best arc length, ``backoff`` steps earlier — so S2 starts
@@ -188,37 +176,6 @@ def handover_index(progress_along: np.ndarray, last_ok: int, backoff: int, tol: 
         return 0
     k = int(np.flatnonzero(p >= p.max() - tol)[0])
     return max(0, k - int(backoff))
-
-
-def residual_scenario(sc: Scenario, start: np.ndarray, horizon: int, progress: RouteProgress | None = None,
-                      s_at: float | None = None, route: Route | None = None,
-                      key_clearance: float | None = None) -> Scenario:
-    """The query from ``start`` with ``horizon`` steps left.  With the original
-    guidance ``route`` (asked for at ``key_clearance``; ``progress`` tracks it,
-    ``s_at`` = the start's arc length), the rest of that route is seeded as the
-    new query's guidance route when the joining segment keeps the route's own
-    clearance, so S2 does not search again."""
-    sub = replace(sc, start=np.asarray(start, dtype=float).copy(), horizon=int(horizon), _cache={},
-                  difficulty=math.nan, ref_length=math.nan)
-    if progress is None or s_at is None or route is None or key_clearance is None:
-        return sub
-    clearance = float(route.clearance)
-    x = sub.start
-    cum = progress.cum
-    rest = progress.points[cum > s_at + 1e-9]
-    join = progress.point(s_at)
-    pts = np.vstack([x[None], join[None], rest]) if np.linalg.norm(join - x) > 1e-9 else np.vstack([x[None], rest])
-    if len(pts) < 2:
-        return sub
-    if len(sc.obstacles):
-        seg = segment_rect_distance(pts[:-1], pts[1:], sc.obstacles).min(axis=1)
-        if seg.min() < clearance - 1e-9:  # the join is not clear at the route's clearance
-            return sub
-    if not in_bounds(pts, sc.bounds).all():
-        return sub
-    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    sub._cache[f"guidance_route_{key_clearance:.4f}"] = Route(pts, length, clearance)
-    return sub
 
 
 def deadline_index(progress_along: np.ndarray, k: int, route_length: float, steps_left: int,
