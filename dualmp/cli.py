@@ -618,37 +618,37 @@ def cmd_bench(a: argparse.Namespace) -> None:
     cfg = cfgmod.load(a.config)
     a.out = a.out or f"reports/bench/{a.what}.md"
     if a.what == "s2":
-        from .bench import run_s2
+        from .bench.s2_solvers import run_s2
 
         try:
             run_s2(a, cfg, log=_log)
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
     elif a.what == "s1":
-        from .bench import run_s1
+        from .bench.s1_models import run_s1
 
         run_s1(a, cfg, log=_log)
     elif a.what == "robust":
-        from .bench_robust import run_robust
+        from .bench.robustness import run_robust
 
         if a.model and not Path(a.model).exists():
             raise CLIError(f"S1 checkpoint {a.model} does not exist")
         run_robust(a, cfg, log=_log)
     elif a.what == "handover":
-        from .bench import run_handover
+        from .bench.handover_sweep import run_handover
 
         if a.variants == BENCH_S2_VARIANTS:
             a.variants = None  # the hand-over defaults, not the S2 solver list
         run_handover(a, cfg, log=_log)
     elif a.what == "ood":
-        from .bench_ood import run_ood
+        from .bench.ood_threshold import run_ood
 
         try:
             run_ood(a, cfg, log=_log)
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
     elif a.what == "quality":
-        from .bench_quality import DEFAULT_VARIANTS, run_quality
+        from .bench.quality_runtime import DEFAULT_VARIANTS, run_quality
 
         if a.variants == BENCH_S2_VARIANTS:
             a.variants = list(DEFAULT_VARIANTS)
@@ -830,7 +830,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
     s.add_argument("--n", type=int, default=20, help="instances per family (the split's first n)")
-    s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.tight.robust_set)")
+    s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.bench.tight_scenarios.robust_set)")
     s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: CBF[-barrier] and MPC[-solver] variants, e.g. CBF-superellipse MPC-ipopt; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from dualmp.bench import bench_s2, summarise_s2, variant_config, write_s2_report
+from dualmp.bench.s2_solvers import bench_s2, summarise_s2, variant_config, write_s2_report
 from dualmp.families import generate_split
 from dualmp.scenario import InstanceFileError, write_instances
 from dualmp.solve import make_planner

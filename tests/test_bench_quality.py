@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from dualmp.bench_quality import parse_variant
+from dualmp.bench.quality_runtime import parse_variant
 from dualmp.configurations import registry
 
 

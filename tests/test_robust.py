@@ -24,7 +24,7 @@ from dualmp.planners.mpc import MPCPlanner
 from dualmp.routing import path_problem
 from dualmp.scenario import Scenario
 from dualmp.solve import result_row, solve_one
-from dualmp.tight import KINDS, MIN_CLEAR, TightSpec, robust_set, tight_scenario
+from dualmp.bench.tight_scenarios import KINDS, MIN_CLEAR, TightSpec, robust_set, tight_scenario
 
 from conftest import ROOT
 

@@ -592,28 +592,3 @@ class NeuralPlanner:
                  "progress": progress, "captured_steps": captured}
         return Rollout(states, controls, status, self.name, time.perf_counter() - t0, stats, err,
                        source="S1", confidence=conf)
-
-
-# ---------------------------------------------------------------- benchmark
-def bench_nn(planner: "NeuralPlanner", scenarios: list[Scenario], budget_s: float = 60.0):
-    """One row per instance: strict success (metrics.verify), wall and CPU time of the
-    plan call (per-scenario preparation included), steps, filter use.  A benchmark,
-    not a test: timings depend on the machine and its load."""
-    import pandas as pd
-
-    from ..metrics import verify
-
-    rows = []
-    for sc in scenarios:
-        c0, t0 = time.process_time(), time.perf_counter()
-        ro = planner.plan(sc, budget_s=budget_s)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        chk = verify(sc, ro.states)
-        rows.append({
-            "instance_id": sc.instance_id, "family": sc.family, "regime": sc.drift.regime,
-            "success": bool(chk.success), "status": ro.status, "runtime_ms": 1e3 * wall, "cpu_ms": 1e3 * cpu,
-            "steps": ro.steps, "net_evals": ro.stats.get("net_evals", 0),
-            "intervention_rate": ro.stats.get("intervention_rate", math.nan),
-            "confidence": ro.confidence, "error": ro.error,
-        })
-    return pd.DataFrame(rows)

@@ -13,15 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import write_text
+from ..io import write_text
 
 CANDIDATES = (4.0, 6.0, 8.0, 10.0)
 
 
 def run_ood(a, cfg: dict, log=print) -> None:
-    from .learning.ood import score
-    from .learning.train import load_checkpoint
-    from .scenario import read_instances
+    from ..learning.ood import score
+    from ..learning.train import load_checkpoint
+    from ..scenario import read_instances
 
     fams = list(a.families or cfg["families"])
     split = a.split or "probe"

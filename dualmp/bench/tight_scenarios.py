@@ -20,10 +20,10 @@ import math
 
 import numpy as np
 
-from .dynamics import Drift, drift_np
-from .geometry import in_bounds, min_signed_distance
-from .scenario import Scenario
-from .userscenario import fill_reference
+from ..dynamics import Drift, drift_np
+from ..geometry import in_bounds, min_signed_distance
+from ..scenario import Scenario
+from ..userscenario import fill_reference
 
 KINDS = ("boxes", "gap", "zigzag", "corridor")
 REGIMES = ("none", "sink", "rotate_cw", "rotate_ccw", "weak_shear")

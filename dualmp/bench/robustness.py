@@ -1,6 +1,6 @@
 """`dualmp bench robust`: every planner on a fixed set of tight scenarios (issue 15).
 
-The set is `tight.robust_set(n)` (reproducible, any prefix the same).  Per
+The set is `tight_scenarios.robust_set(n)` (reproducible, any prefix the same).  Per
 planner: strict success on the scenarios that have a path for the disc,
 failures by status and by reason, and the failures at step 0 on scenarios
 that the reference path (or CBF) shows solvable, which must not occur.  A
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .metrics import verify
-from .tight import robust_set
+from ..metrics import verify
+from .tight_scenarios import robust_set
 
 ROBUST_PLANNERS = ("CBF", "MPC", "NN", "DMP-CBF", "DMP-MPC", "DMP-Warm")
 
@@ -45,8 +45,8 @@ def bench_robust(n: int, cfg: dict, model: str | None, budget_s: float, log=prin
                  planners: tuple[str, ...] = ROBUST_PLANNERS) -> pd.DataFrame:
     """One row per (planner, scenario): the result row of the batch layer plus the
     scenario's kind, whether it has a path, and whether a claimed success verifies."""
-    from .configurations import registry
-    from .solve import solve_batch
+    from ..configurations import registry
+    from ..solve import solve_batch
 
     reg = registry(cfg)
     scenarios = robust_set(n)
@@ -82,7 +82,7 @@ def write_robust_report(df: pd.DataFrame, out: Path, n: int, model: str | None, 
     sol = df[df.solvable]
     lines = [
         "# Robustness benchmark (`dualmp bench robust`)", "",
-        f"{n} tight scenarios (`dualmp.tight.robust_set({n})`: workspaces 3–40 m wide with aspect ratios "
+        f"{n} tight scenarios (`dualmp.bench.tight_scenarios.robust_set({n})`: workspaces 3–40 m wide with aspect ratios "
         "0.25–4, 0–20 rectangles, starts and goals r_body + 1 mm … r_body + 0.5 m from the nearest rectangle, "
         "gaps and corridors 2·r_body + 2 cm … + 0.3 m wide, goals near the workspace edge, every drift regime or "
         "none (drift-free scenarios count as `sink` below), the drift scaled to at most 0.6·u_max per axis over "

@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .configurations import Configuration, registry
-from .rollout import solve_one
-from .scenario import read_instances
-from .solve import result_row
-from .reports.tables import Cell, _md_table, bootstrap_ci, macro_bootstrap_ci, macro_point, paired_bootstrap, point
+from ..configurations import Configuration, registry
+from ..rollout import solve_one
+from ..scenario import read_instances
+from ..solve import result_row
+from ..reports.tables import Cell, _md_table, bootstrap_ci, macro_bootstrap_ci, macro_point, paired_bootstrap, point
 
 TERMS = ("quality", "eta_path", "eta_smooth", "eta_clear")
 DEFAULT_VARIANTS = ("CBF", "MPC", "NN", "DMP-CBF", "DMP-MPC")
