@@ -166,7 +166,7 @@ class Configuration:
     def _build_portfolio(self, model: Any, table: Any) -> Any:
         from .planners.dual import DualPlanner
         from .planners.portfolio import Portfolio, PortfolioSettings
-        from .portfolio import PortfolioModel
+        from .portfolio_model import PortfolioModel
 
         if not table:
             raise ValueError(f"configuration {self.name} needs its portfolio model table, e.g. "

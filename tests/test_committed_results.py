@@ -87,10 +87,10 @@ def test_the_comparison_sees_a_changed_number(tmp_path):
 
 def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
     """The paper-scale generalisation matrix (`generalisation/{teacher}/{S1}.parquet`, the
-    `dualmp generalise` rows) gives the committed table."""
+    `dualmp cross-family-solve` rows) gives the committed table."""
     assert "generalisation" not in run.get("not_yet", {})  # committed since session 7
     from dualmp.configurations import S2_PLANNERS
-    from dualmp.generalise import GENERALIST
+    from dualmp.cross_family import GENERALIST
 
     cfg = cfgmod.load([str(CONFIG)])
     fams = cfg["generalisation"].get("families") or cfg["families"]
@@ -98,7 +98,7 @@ def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
     rows = [str(RUN / "generalisation" / t / f"{src}.parquet") for t in dict(S2_PLANNERS) for src in [*fams, GENERALIST]]
     assert sorted(rows) == sorted(str(p) for p in (RUN / "generalisation").glob("*/*.parquet"))
     out = tmp_path / "g"
-    assert main(["generalisation", "--results", *rows, "--config", str(CONFIG), "--out", str(out),
+    assert main(["generalisation-table", "--results", *rows, "--config", str(CONFIG), "--out", str(out),
                  "--figure", str(tmp_path / "fig")]) == 0
     assert _same_files(out, RUN / "tables") == ["generalisation.csv", "generalisation.md"]
 

@@ -93,8 +93,8 @@ def written_columns(tmp_path: Path) -> dict[str, tuple[str, ...]]:
     from dualmp.learning.dagger import DAGGER_COLUMNS, SUMMARY_COLUMNS
     from dualmp.learning.demos import DEMO_COLUMNS
     from dualmp.reports.continual import PROBE_COLUMNS
-    from dualmp.portfolio import PORTFOLIO_COLUMNS
-    from dualmp.generalise import EXTRA_COLUMNS as GEN_COLUMNS
+    from dualmp.portfolio_model import PORTFOLIO_COLUMNS
+    from dualmp.cross_family import EXTRA_COLUMNS as GEN_COLUMNS
     from dualmp.reports.pareto import PARETO_COLUMNS
     from dualmp.scenario import EXTRA_COLUMNS, INSTANCE_COLUMNS
     from dualmp.solve import RESULT_COLUMNS, TRAJECTORY_COLUMNS

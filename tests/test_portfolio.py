@@ -16,7 +16,7 @@ from dualmp.planners.dual import DualPlanner
 from dualmp.planners.handover import DETOUR_REASON
 from dualmp.planners.neural import NeuralPlanner
 from dualmp.planners.portfolio import Portfolio, PortfolioSettings
-from dualmp.portfolio import FEATURES, PORTFOLIO_COLUMNS, PortfolioModel, fit_table, instance_features
+from dualmp.portfolio_model import FEATURES, PORTFOLIO_COLUMNS, PortfolioModel, fit_table, instance_features
 from dualmp.scenario import Scenario
 from dualmp.solve import solve_batch
 

@@ -237,7 +237,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
 def _check_generalisation(tmp_path, cfg, fams):
     """The matrix: the generalist trained on every matrix family's rows, one row per (arm,
     instance) of the first eval_count eval instances, a table row per (teacher, S1, family)."""
-    from dualmp.generalise import ARMS
+    from dualmp.cross_family import ARMS
     from dualmp.learning.train import load_checkpoint
 
     g, n = cfg["generalisation"], cfg["generalisation"]["eval_count"]

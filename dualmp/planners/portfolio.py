@@ -1,6 +1,6 @@
 """The portfolio MC's S2 choice (issue 13): which S2 to call on an escalated instance.
 
-With both CBF and MPC at hand, the MC asks the learnt model (``dualmp.portfolio``)
+With both CBF and MPC at hand, the MC asks the learnt model (``dualmp.portfolio_model``)
 what each would do on this query, drops the ones whose predicted time does not fit
 the remaining budget, and tries the rest in the order of least expected time per
 success, t / p (the optimal order for trying alternatives one after the other until
@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..portfolio import PortfolioModel, Prediction, SOLVERS
+from ..portfolio_model import PortfolioModel, Prediction, SOLVERS
 from ..rollout import Rollout
 from ..scenario import Scenario
 

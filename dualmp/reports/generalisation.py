@@ -1,6 +1,6 @@
 """The generalisation matrix (issue 13): table and heat maps.
 
-Input: the matrix rows (``dualmp generalise``: one row per arm, instance and
+Input: the matrix rows (``dualmp cross-family-solve``: one row per arm, instance and
 S1 source; the ``S2`` arm, S2 alone, ran beside the others on each instance).
 One table row per (teacher, train family, eval family): NN success, the dual
 arm's and the guarded dual arm's success and mean runtime, the reference's,
@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from ..generalise import ARMS, GENERALIST  # noqa: E402
+from ..cross_family import ARMS, GENERALIST  # noqa: E402
 from ..io import write_csv, write_text  # noqa: E402
 from .tables import CI_NOTE, Cell, _bool, _boot_cell, _rate_cell, _ratio_of_means, paired_bootstrap  # noqa: E402
 
@@ -158,7 +158,7 @@ def build(rows: pd.DataFrame, labels: dict[str, str], eval_count: int, out_dir: 
 
 
 def load_rows(paths: Sequence[str | Path]) -> pd.DataFrame:
-    """The matrix rows of every S1 source, each file one source (dualmp generalise)."""
+    """The matrix rows of every S1 source, each file one source (dualmp cross-family-solve)."""
     frames = [pd.read_parquet(p) for p in paths]
     if not frames:
         raise ValueError("no matrix files given")

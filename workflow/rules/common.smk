@@ -94,7 +94,7 @@ def index_note(index):
 
 # The generalisation matrix (issue 13, generalisation.smk): its families, its S1 sources
 # (each family's base model and the generalist) and its instance count.
-from dualmp.generalise import GENERALIST, arms as _gen_arms, settings as _gen_settings
+from dualmp.cross_family import GENERALIST, arms as _gen_arms, settings as _gen_settings
 
 try:
     GEN = _gen_settings(config)

@@ -2,7 +2,7 @@
 # family, and one generalist S1 trained on their pooled train splits, run on the first
 # generalisation.eval_count eval instances of every matrix family (arms NN, DMP,
 # DMP-guard and the runtime reference S2 alone, interleaved per instance in one job:
-# dualmp/generalise.py); the table and heat map (docs/results.md).
+# dualmp/cross_family.py); the table and heat map (docs/results.md).
 
 
 wildcard_constraints:
@@ -56,7 +56,7 @@ rule generalise:
     benchmark:
         "benchmarks/generalisation/{teacher}/{source}.tsv"
     shell:
-        "dualmp generalise --model {input.model} --teacher {wildcards.teacher} --train-family {wildcards.source} "
+        "dualmp cross-family-solve --model {input.model} --teacher {wildcards.teacher} --train-family {wildcards.source} "
         "--instances {input.instances} --config {params.config} --threads {threads} --out {output} > {log} 2>&1"
 
 
@@ -82,5 +82,5 @@ rule generalisation:
     log:
         "logs/reports/generalisation.log",
     shell:
-        "dualmp generalisation --results {input} --config {params.config} "
+        "dualmp generalisation-table --results {input} --config {params.config} "
         "--out reports/tables --figure reports/figures/generalisation > {log} 2>&1"

@@ -41,7 +41,7 @@ rule family_figure:
     log:
         "logs/figures/families/{family}.log",
     shell:
-        "dualmp family-figure --instances {input.instances} --index {params.index} --results-dir data/results "
+        "dualmp instance-figure --instances {input.instances} --index {params.index} --results-dir data/results "
         "--planners {params.planners} --out {output.png} > {log} 2>&1"
 
 
@@ -67,7 +67,7 @@ rule families_figure:
     log:
         "logs/figures/families.log",
     shell:
-        "dualmp families-figure --instances {input.instances} --index {params.index} --results-dir data/results "
+        "dualmp family-grid --instances {input.instances} --index {params.index} --results-dir data/results "
         "--planners {params.planners} --out {output.png} > {log} 2>&1"
 
 

@@ -377,7 +377,7 @@ properties:
   generalisation:
     type: object
     additionalProperties: false
-    description: "the generalisation matrix (dualmp.generalise, reports/tables/generalisation.*)"
+    description: "the generalisation matrix (dualmp.cross_family, reports/tables/generalisation.*)"
     properties:
       eval_count: {type: integer, minimum: 1, description: "the first N eval instances of each family"}
       families:

@@ -1,0 +1,79 @@
+"""`dualmp bench TARGET`: the benchmarks of dualmp/bench/ (not tests), one thread."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import CONFIG_HELP, CLIError, _log, load_config
+
+
+BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
+
+
+def cmd_bench(a: argparse.Namespace) -> None:
+    from ..torch_setup import single_thread
+
+    single_thread()  # benchmarks: one thread, timings comparable across runs
+    cfg = load_config(a.config)
+    a.out = a.out or f"reports/bench/{a.what}.md"
+    if a.what == "s2":
+        from ..bench.s2_solvers import run_s2
+
+        try:
+            run_s2(a, cfg, log=_log)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(str(exc)) from None
+    elif a.what == "s1":
+        from ..bench.s1_models import run_s1
+
+        run_s1(a, cfg, log=_log)
+    elif a.what == "robust":
+        from ..bench.robustness import run_robust
+
+        if a.model and not Path(a.model).exists():
+            raise CLIError(f"S1 checkpoint {a.model} does not exist")
+        run_robust(a, cfg, log=_log)
+    elif a.what == "handover":
+        from ..bench.handover_sweep import run_handover
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = None  # the hand-over defaults, not the S2 solver list
+        run_handover(a, cfg, log=_log)
+    elif a.what == "ood":
+        from ..bench.ood_threshold import run_ood
+
+        try:
+            run_ood(a, cfg, log=_log)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(str(exc)) from None
+    elif a.what == "quality":
+        from ..bench.quality_runtime import DEFAULT_VARIANTS, run_quality
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = list(DEFAULT_VARIANTS)
+        run_quality(a, cfg, log=_log)
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
+    s.add_argument("what", choices=["s2", "s1", "handover", "robust", "quality", "ood"], help="which benchmark")
+    s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
+    s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
+    s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
+    s.add_argument("--n", type=int, default=20, help="instances per family (the split's first n)")
+    s.add_argument("--scenarios", type=int, default=300, help="robust: how many tight scenarios (dualmp.bench.tight_scenarios.robust_set)")
+    s.add_argument("--model", help="robust: the S1 checkpoint of NN and the DMP arms (without it: CBF and MPC only)")
+    s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
+                   help="s2: CBF[-barrier] and MPC[-solver] variants, e.g. CBF-superellipse MPC-ipopt; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
+                        "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object")
+    s.add_argument("--split", help="s1, s2: the split (default eval); handover, quality, ood: the split to tune on (default probe)")
+    s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
+    s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1, ood: the teachers' models to run (default both)")
+    s.add_argument("--stages", nargs="+", help="s1: model stages to compare (base, dagger1, ...; default base)")
+    s.add_argument("--stage", help="handover: the S1 model stage (base, dagger1, ...; default base)")
+    s.add_argument("--arm", default="DMP-MPC", help="handover: the DMP configuration")
+    s.add_argument("--timeout", type=float, default=60.0, help="wall-clock seconds per instance (default 60)")
+    s.add_argument("--models-dir", default="data/models", help="s1, quality, ood: the S1 models")
+    s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
+    s.add_argument("--out", help="report (default reports/bench/{what}.md)")
+    s.set_defaults(func=cmd_bench)

@@ -1,0 +1,249 @@
+"""Solving and gathering: `solve`, `gather`, `portfolio` (the portfolio MC's model table),
+`cross-family-solve` (the generalisation matrix's rows) and `probe-gather` (continual learning)."""
+from __future__ import annotations
+
+import argparse
+
+from .common import (CONFIG_HELP, THREADS_HELP, TEACHER_PLANNERS, CLIError, _load_scenarios, _log, _positive_int,
+                     _select, _write_parquet, load_config)
+
+
+SINGLE_SYSTEMS = ("NN", "CBF", "MPC")  # one system with the config's defaults, when not a registry name
+
+
+def _build_planner(name: str, cfg: dict, model: str | None, portfolio: str | None, reg: dict):
+    """The planner named ``name`` (checked by _check_planner): a configuration of the
+    config's registry ``reg``, else one of the single systems (NN, CBF, MPC) with the
+    config's default settings (the bootstrap teachers and the continual-learning probes).
+    Returns (planner, settings hash)."""
+    from ..solve import make_planner
+
+    try:
+        if name in reg:
+            return reg[name].build(model, portfolio), reg[name].settings_hash
+        return make_planner(name, cfg, model), ""
+    except (ValueError, FileNotFoundError) as exc:  # ConfigurationError is a ValueError
+        raise CLIError(str(exc)) from None
+
+
+def _check_planner(name: str, reg: dict) -> None:
+    """A name `solve` can build: a configuration of the registry or a single system."""
+    if name not in reg and name not in SINGLE_SYSTEMS:
+        known = ", ".join(list(reg) or SINGLE_SYSTEMS)
+        raise CLIError(f"unknown planner {name!r}: not a configuration of the registry ({known}) "
+                       f"nor one of {', '.join(SINGLE_SYSTEMS)}")
+
+
+def _fill(template: str | None, **fields: str) -> str | None:
+    """A path template with {planner}, {teacher} or {stage} filled in (other braces kept)."""
+    if template is None:
+        return None
+    for k, v in fields.items():
+        template = template.replace("{" + k + "}", v)
+    return template
+
+
+def cmd_solve(a: argparse.Namespace) -> None:
+    """Every instance with one planner, or with several in turn (one process: the imports,
+    the config and the instances are loaded once; each planner's rows are what a call of
+    its own gives)."""
+    from ..torch_setup import set_threads
+
+    set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
+    from ..configurations import registry
+    from ..solve import solve_batch
+    from ..userscenario import load_instances
+
+    many = len(a.planner) > 1
+    if len(set(a.planner)) < len(a.planner):
+        raise CLIError(f"--planner names a planner twice: {' '.join(a.planner)}")
+    if many:
+        bad = [f"--{k}" for k, v in (("out", a.out), ("trajectories", a.trajectories))
+               if v is not None and "{planner}" not in v]
+        if bad:
+            raise CLIError(f"with several planners, {' and '.join(bad)} must hold {{planner}} "
+                           f"(e.g. --out data/results/LS/{{planner}}.parquet)")
+    cfg = load_config(a.config)
+    timeout = a.timeout if a.timeout is not None else cfg.get("s2", {}).get("timeout_s", 60.0)
+    try:
+        reg = registry(cfg) if cfg.get("configurations") else {}
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    for name in a.planner:  # every name is known before any work
+        _check_planner(name, reg)
+    every = load_instances(a.instances, cfg.get("robot"))
+    for name in a.planner:
+        conf = reg.get(name)
+        model = a.model
+        if conf is not None and conf.s1 is not None:
+            model = _fill(a.model, teacher=conf.s1.teacher, stage=conf.s1.stage)
+        planner, config_hash = _build_planner(name, cfg, model, a.portfolio, reg)
+        first = a.first
+        if a.eval_counts and conf is not None and conf.eval_count is not None:
+            first = conf.eval_count if first is None else min(first, conf.eval_count)
+        scenarios = _select(every, a.instances, a.index, a.shard, first)
+        if hasattr(planner, "prepare"):
+            t = planner.prepare()
+            _log(f"{name}: one-off solver build {t:.2f} s (not charged to any instance)")
+        results, trajs, _ = solve_batch(planner, scenarios, float(timeout), name, log=_log, config_hash=config_hash)
+        out = _fill(a.out, planner=name)
+        _write_parquet(results, out)
+        if a.trajectories:
+            _write_parquet(trajs, _fill(a.trajectories, planner=name))
+        _log(f"{name}: {int(results['success'].sum())}/{len(results)} strict successes -> {out}")
+
+
+def cmd_portfolio(a: argparse.Namespace) -> None:
+    """The portfolio MC's model table: train-split features and each solver's outcome."""
+    import pandas as pd
+
+    from ..portfolio import fit_table
+    from ..scenario import read_instances, read_table
+
+    cfg = load_config(a.config)
+    scenarios = _load_scenarios(a.instances, None, None, cfg.get("robot"))
+    if any(sc.split != "train" for sc in scenarios):
+        raise CLIError(f"{a.instances}: the portfolio model is fitted on the train split only")
+    results = {}
+    for solver, paths in (("cbf", a.cbf), ("mpc", a.mpc)):
+        if paths:
+            results[solver] = pd.concat([read_table(p, ("instance_id", "success", "runtime_ms"), "result")
+                                         for p in paths], ignore_index=True)
+    if not results:
+        raise CLIError("give the results of at least one solver (--cbf, --mpc)")
+    try:
+        table = fit_table(scenarios, results)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(table, a.out)
+    _log(f"portfolio table: {len(table)} train instances, solvers {', '.join(results)} -> {a.out}")
+
+
+def cmd_gather(a: argparse.Namespace) -> None:
+    """Concatenate shards in instance order; every instance exactly once."""
+    import pandas as pd
+
+    from ..scenario import read_instances, read_table
+
+    ids = [s.instance_id for s in read_instances(a.instances)][:a.first]  # [:None] is all of them
+    for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
+        if not inputs:
+            continue
+        df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in inputs], ignore_index=True)
+        dup = df["instance_id"][df["instance_id"].duplicated()].tolist()
+        missing = sorted(set(ids) - set(df["instance_id"]))
+        extra = sorted(set(df["instance_id"]) - set(ids))
+        if dup or missing or extra:
+            raise CLIError(f"{what} shards do not cover {a.instances} exactly once: "
+                           f"{len(missing)} missing {missing[:3]}, {len(dup)} duplicated {dup[:3]}, "
+                           f"{len(extra)} unknown {extra[:3]}")
+        df = df.set_index("instance_id").loc[ids].reset_index()
+        _write_parquet(df, out)
+        _log(f"gathered {len(df)} {what} rows -> {out}")
+
+
+def cmd_cross_family_solve(a: argparse.Namespace) -> None:
+    from ..torch_setup import set_threads
+
+    set_threads(a.threads)
+    from ..configurations import ConfigurationError
+    from ..cross_family import settings, solve_matrix_row
+    from ..scenario import read_instances
+
+    cfg = load_config(a.config)
+    try:
+        n = int(settings(cfg)["eval_count"])
+    except ConfigurationError as exc:
+        raise CLIError(str(exc)) from None
+    scenarios = {}
+    for path in a.instances:
+        scs = read_instances(path)[:n]  # the first N of the eval split (instance streams depend only on the index)
+        if scs:
+            scenarios[scs[0].family] = scs
+    timeout = float(cfg.get("s2", {}).get("timeout_s", 60.0))
+    try:
+        rows = solve_matrix_row(cfg, a.teacher, a.train_family, a.model, scenarios, timeout, log=_log)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(rows, a.out)
+    _log(f"cross-family-solve {a.teacher}/{a.train_family}: {len(rows)} rows over {', '.join(scenarios)} -> {a.out}")
+
+
+def cmd_probe_gather(a: argparse.Namespace) -> None:
+    """One (family, teacher)'s probe results per stage -> probe.parquet (docs/data.md)."""
+    from ..reports.continual import probe_frame
+
+    files = {}
+    for spec in a.stage:
+        stage, sep, path = spec.partition("=")
+        if not sep or not stage or not path:
+            raise CLIError(f"--stage wants STAGE=FILE, got {spec!r}")
+        files[stage] = path
+    try:
+        df = probe_frame(files, a.family, a.teacher)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    _write_parquet(df, a.out)
+    _log(f"probe {a.family}/{a.teacher}: {len(files)} stages x {len(df) // max(len(files), 1)} instances -> {a.out}")
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    s = sub.add_parser("solve", help="plan every instance of a file with one planner, or with several in turn "
+                                     "(one result row per instance and planner)")
+    s.add_argument("--instances", required=True, help="a Parquet instance set or a YAML/JSON scenario file")
+    s.add_argument("--planner", required=True, nargs="+",
+                   help="a configuration of the config's registry (NN, DMP-MPC, DMP-MPC-paper, ...), or one of "
+                        "NN / CBF / MPC alone with the config's default settings; several: each in turn, in "
+                        "one process (then --out and --trajectories hold {planner})")
+    s.add_argument("--model", help="the configuration's S1 checkpoint (NN and DMP-*); may hold {teacher} and "
+                                   "{stage}, filled from each configuration (data/models/LS/{teacher}/{stage}.pt)")
+    s.add_argument("--portfolio", help="the portfolio model table of a configuration with a portfolio of S2s "
+                                       "(dualmp portfolio; data/portfolio/FAMILY.parquet)")
+    s.add_argument("--index", type=int, help="solve only this instance")
+    s.add_argument("--shard", help="k/n: solve every n-th instance from k (k from 0)")
+    s.add_argument("--first", type=_positive_int, help="only the first N instances of the file (a study's "
+                   "eval_count; applied before --shard)")
+    s.add_argument("--eval-counts", action="store_true",
+                   help="each configuration with an eval_count N in the registry (a study) solves only the "
+                        "first N instances, as the workflow evaluates it")
+    s.add_argument("--config", nargs="+", help="config file(s) for solver settings and the timeout")
+    s.add_argument("--timeout", type=float, help="wall-clock seconds per instance (default: config s2.timeout_s or 60)")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
+    s.add_argument("--out", required=True, help="results Parquet (with several planners: a path holding {planner})")
+    s.add_argument("--trajectories", help="trajectories Parquet (with several planners: a path holding {planner})")
+    s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("portfolio", help="the portfolio MC's model table: each S2's train-split outcomes by difficulty")
+    s.add_argument("--instances", required=True, help="the family's train instances (the bootstrap's)")
+    s.add_argument("--cbf", nargs="+", help="CBF result shards on them (data/bootstrap/FAMILY/cbf/results_K.parquet)")
+    s.add_argument("--mpc", nargs="+", help="MPC result shards on them (data/bootstrap/FAMILY/mpc/results_K.parquet)")
+    s.add_argument("--config", nargs="+", help=CONFIG_HELP + ": the robot of YAML/JSON instance files")
+    s.add_argument("--out", required=True, help="the model table Parquet (docs/data.md)")
+    s.set_defaults(func=cmd_portfolio)
+
+    s = sub.add_parser("gather", help="join evaluation shards into one file per (family, planner)")
+    s.add_argument("--instances", required=True, help="the instance file the shards cover")
+    s.add_argument("--results", nargs="+", required=True, help="result shards (dualmp solve --out)")
+    s.add_argument("--out", required=True, help="gathered results Parquet, in instance order")
+    s.add_argument("--trajectories", nargs="+", help="trajectory shards (dualmp solve --trajectories)")
+    s.add_argument("--trajectories-out", help="gathered trajectories Parquet")
+    s.add_argument("--first", type=_positive_int, help="the shards cover only the first N instances (dualmp solve --first)")
+    s.set_defaults(func=cmd_gather)
+
+    s = sub.add_parser("cross-family-solve", help="the generalisation matrix: one S1 on the first "
+                       "generalisation.eval_count eval instances of each family, arms NN, DMP, DMP-guard, S2")
+    s.add_argument("--model", required=True, help="the S1 checkpoint (a family's base model or the generalist)")
+    s.add_argument("--teacher", required=True, choices=["cbf", "mpc"], help="the teacher that trained it")
+    s.add_argument("--train-family", required=True, help="what it was trained on: a family, or ALL (the generalist)")
+    s.add_argument("--instances", required=True, nargs="+", help="eval instance sets, one per family evaluated")
+    s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP + ": the registry and generalisation")
+    s.add_argument("--out", required=True, help="matrix rows Parquet (one row per arm and instance)")
+    s.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
+    s.set_defaults(func=cmd_cross_family_solve)
+
+    s = sub.add_parser("probe-gather", help="continual learning: one (family, teacher)'s probe results per stage")
+    s.add_argument("--family", required=True, help="the family of the probe results")
+    s.add_argument("--teacher", required=True, choices=list(TEACHER_PLANNERS), help="the teacher of the S1 stages")
+    s.add_argument("--stage", nargs="+", required=True, help="STAGE=FILE, e.g. Base=probe_Base.parquet, in order")
+    s.add_argument("--out", required=True, help="probe Parquet (one row per stage x probe instance)")
+    s.set_defaults(func=cmd_probe_gather)
