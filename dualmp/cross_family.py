@@ -67,6 +67,13 @@ def arms(cfg: Mapping, teacher: str) -> dict[str, Configuration]:
     return {"NN": swap(nn), "DMP": swap(dual), "DMP-guard": swap(dual).with_mc(**g["guard"]), "S2": ref}
 
 
+def table_labels(cfg: Mapping) -> dict[str, str]:
+    """The arms' labels in the matrix table: the S1-alone, the dual configuration (and its
+    registry name) and the S2-alone reference."""
+    g, conf = settings(cfg), arms(cfg, "mpc")
+    return {"nn": conf["NN"].label, "dual": conf["DMP"].label, "dual_name": g["dual"], "ref": conf["S2"].label}
+
+
 def solve_matrix_row(cfg: Mapping, teacher: str, train_family: str, model: str,
                      scenarios: Mapping[str, list[Scenario]], budget_s: float,
                      log: Callable[[str], None] | None = None) -> pd.DataFrame:

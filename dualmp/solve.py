@@ -155,3 +155,16 @@ def shard(items: list, spec: str | None) -> list:
     if not (n >= 1 and 0 <= k < n):
         raise ValueError(f"shard {spec!r}: need 0 <= k < n")
     return items[k::n]
+
+
+def unshard(shards: pd.DataFrame, ids: list[str], what: str, source: str) -> pd.DataFrame:
+    """The rows of ``shards`` (the concatenated shards of ``source``) in the order of ``ids``,
+    checked to cover every instance exactly once: the inverse of ``shard``."""
+    dup = shards["instance_id"][shards["instance_id"].duplicated()].tolist()
+    missing = sorted(set(ids) - set(shards["instance_id"]))
+    extra = sorted(set(shards["instance_id"]) - set(ids))
+    if dup or missing or extra:
+        raise ValueError(f"{what} shards do not cover {source} exactly once: "
+                         f"{len(missing)} missing {missing[:3]}, {len(dup)} duplicated {dup[:3]}, "
+                         f"{len(extra)} unknown {extra[:3]}")
+    return shards.set_index("instance_id").loc[ids].reset_index()

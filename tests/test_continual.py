@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dualmp.reports.continual import (PROBE_COLUMNS, macro_deltas, plot_continual, probe_frame, stage_names,
-                                     table4, teacher_difference, write_table4)
+from dualmp.reports.continual import (PROBE_COLUMNS, build_table4, macro_deltas, plot_continual, probe_frame,
+                                     stage_names, table4, teacher_difference, write_table4)
 from dualmp.reports.tables import N_BOOT, SEED
 
 
@@ -69,6 +69,22 @@ def test_teacher_difference_by_hand(tmp_path):
                          teacher_difference(probes, stages))
     assert (tmp_path / "table4_teachers.csv") in paths
     assert "Does continual learning help the CBF-taught S1 more" in (tmp_path / "table4.md").read_text()
+
+
+def test_build_table4_writes_the_table_and_the_figures(tmp_path):
+    stages = stage_names(1)
+    probes = {}
+    for t in ("cbf", "mpc"):  # 1/3 solved at Base, 2/3 after block B0
+        (tmp_path / t).mkdir()
+        files = {"Base": _stage(tmp_path / t, "Base", [True, False, False], [0.5, np.nan, np.nan]),
+                 "B0": _stage(tmp_path / t, "B0", [True, True, False], [0.5, 0.4, np.nan])}
+        probes["LS", t] = probe_frame(files, "LS", t)
+    paths = build_table4(probes, stages, tmp_path / "tables", tmp_path / "figures")
+    names = {p.name for p in paths}
+    assert {"table4.md", "table4.csv", "table4.tex", "table4_teachers.csv", "continual_success.png",
+            "continual_quality.pdf"} <= names
+    assert all(p.is_file() for p in paths)
+    assert "| LS | CBF | 33.3 | 66.7 | +33.3 [" in (tmp_path / "tables/table4.md").read_text()
 
 
 def test_stages_must_cover_the_same_instances(tmp_path):

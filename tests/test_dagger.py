@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, block_of, collect, mixture,
-                                    relabel_steps)
+                                    pooled_rounds, relabel_steps)
+from dualmp.learning.demos import DEMO_COLUMNS, teacher_demos
 from dualmp.metrics import verify
 from dualmp.planners.cbf import CBFPlanner
 from dualmp.rollout import verified_prefix
@@ -85,6 +86,31 @@ def test_mixture_weights_give_the_bootstrap_its_share(nb, nd, replay):
     assert is_boot.sum() == nb
     np.testing.assert_allclose(m["sample_weight"].sum(), 1.0)
     np.testing.assert_allclose(m.loc[is_boot, "sample_weight"].sum(), replay if nd else 1.0)
+
+
+def test_pooled_rounds_keep_each_rounds_trajectories_apart():
+    r0 = pd.DataFrame({"instance_id": ["a", "a"], "traj_id": ["dagger0", "dagger1"]})
+    r1 = pd.DataFrame({"instance_id": ["a"], "traj_id": ["dagger0"]})
+    pooled = pooled_rounds([r0, r1])
+    assert pooled["traj_id"].tolist() == ["0:dagger0", "0:dagger1", "1:dagger0"]
+    assert r0["traj_id"].tolist() == ["dagger0", "dagger1"]  # the callers' frames are left alone
+    empty = pooled_rounds([])
+    assert empty.empty and list(empty.columns) == list(DAGGER_COLUMNS)
+
+
+def test_teacher_demos_keep_only_successful_rollouts_in_instance_order():
+    res = pd.DataFrame({"instance_id": ["b", "a", "c"], "success": [True, True, False]})
+    trj = pd.DataFrame({"instance_id": ["b", "a", "c"],
+                        "x": [np.array([0.0, 1.0, 2.0]), np.array([5.0, 6.0]), np.array([9.0, 9.5])],
+                        "y": [np.zeros(3), np.ones(2), np.zeros(2)],
+                        "ux": [np.array([1.0, 1.0]), np.array([1.0]), np.array([0.5])],
+                        "uy": [np.zeros(2), np.zeros(1), np.zeros(1)]})
+    demos, n_ok = teacher_demos(res, trj, "LS", "cbf")
+    assert n_ok == 2 and list(demos.columns) == list(DEMO_COLUMNS)
+    assert demos["instance_id"].tolist() == ["a", "b", "b"] and demos["step"].tolist() == [0, 0, 1]
+    assert demos["x_next"].tolist() == [6.0, 1.0, 2.0] and demos["step"].dtype == "int64"
+    none, n_none = teacher_demos(res.assign(success=False), trj, "LS", "cbf")
+    assert n_none == 0 and none.empty and none["step"].dtype == "int64"
 
 
 @given(n=st.integers(0, 60), blocks=st.integers(1, 7), seed=st.integers(0, 5))

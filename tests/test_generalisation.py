@@ -126,6 +126,16 @@ def test_guard_off_keeps_every_configuration_hash(paper_cfg):
     assert on.mc.settings["ood_threshold"] == 6.0 and on.settings_hash != reg["DMP-MPC"].settings_hash
 
 
+def test_table_labels_follow_the_matrix_section(paper_cfg):
+    """The table names the arms by their registry labels; the reference is the dual arm's S2 alone."""
+    from dualmp.cross_family import table_labels
+
+    assert table_labels(paper_cfg) == {"nn": "NN", "dual": "DMP-MPC", "dual_name": "DMP-MPC", "ref": "MPC"}
+    cfg = {**paper_cfg, "generalisation": {**paper_cfg["generalisation"], "dual": "DMP-MPC-xt"}}
+    assert table_labels(cfg) == {"nn": "NN", "dual": "DMP-MPC (CBF-taught S1)", "dual_name": "DMP-MPC-xt",
+                                 "ref": "MPC"}
+
+
 def _rows(ratio_dmp: float, n: int = 6) -> pd.DataFrame:
     """Matrix rows of one (teacher, source, family): S2 at 100 ms, DMP at ratio x that."""
     rows = []

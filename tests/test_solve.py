@@ -9,7 +9,7 @@ import pytest
 
 from dualmp.cli import main
 from dualmp.planners.base import Rollout
-from dualmp.solve import RESULT_COLUMNS, make_planner, shard, solve_batch
+from dualmp.solve import RESULT_COLUMNS, make_planner, shard, solve_batch, unshard
 
 from conftest import box_scenario
 
@@ -66,6 +66,17 @@ def test_shard_partitions():
     assert sorted(sum(parts, [])) == items
     with pytest.raises(ValueError, match="0 <= k < n"):
         shard(items, "3/3")
+
+
+def test_unshard_restores_instance_order_and_names_gaps():
+    ids = ["i0", "i1", "i2", "i3"]
+    shards = pd.concat([pd.DataFrame({"instance_id": ids[k::2], "v": [k] * 2}) for k in range(2)], ignore_index=True)
+    out = unshard(shards, ids, "result", "eval.parquet")
+    assert out["instance_id"].tolist() == ids and out["v"].tolist() == [0, 1, 0, 1]
+    with pytest.raises(ValueError, match=r"result shards do not cover eval.parquet exactly once: 2 missing"):
+        unshard(shards.iloc[:2], ids, "result", "eval.parquet")
+    with pytest.raises(ValueError, match=r"1 duplicated \['i0'\], 1 unknown \['x'\]"):
+        unshard(pd.concat([shards, pd.DataFrame({"instance_id": ["i0", "x"], "v": [9, 9]})]), ids, "result", "e")
 
 
 def test_unknown_setting_is_named():

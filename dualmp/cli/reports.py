@@ -49,14 +49,13 @@ def cmd_portfolio_bound(a: argparse.Namespace) -> None:
 
 
 def cmd_generalisation_table(a: argparse.Namespace) -> None:
-    from ..cross_family import arms, settings
+    from ..cross_family import settings, table_labels
     from ..reports.generalisation import build, load_rows
 
     cfg = load_config(a.config)
-    g, conf = settings(cfg), arms(cfg, "mpc")
-    labels = {"nn": conf["NN"].label, "dual": conf["DMP"].label, "dual_name": g["dual"], "ref": conf["S2"].label}
+    eval_count, labels = int(settings(cfg)["eval_count"]), table_labels(cfg)
     try:
-        paths = build(load_rows(a.results), labels, int(g["eval_count"]), a.out, a.figure)
+        paths = build(load_rows(a.results), labels, eval_count, a.out, a.figure)
     except (ValueError, FileNotFoundError) as exc:
         raise CLIError(str(exc)) from None
     _log("wrote " + " ".join(str(p) for p in paths))
@@ -64,8 +63,7 @@ def cmd_generalisation_table(a: argparse.Namespace) -> None:
 
 def cmd_table4(a: argparse.Namespace) -> None:
     """Table 4 and the continual-learning figures from the probe.parquet files."""
-    from ..reports.continual import (PROBE_COLUMNS, macro_deltas, plot_continual, stage_names, table4,
-                                    teacher_difference, write_table4)
+    from ..reports.continual import PROBE_COLUMNS, build_table4, stage_names
     from ..scenario import read_table
 
     stages = stage_names(a.blocks)
@@ -76,15 +74,10 @@ def cmd_table4(a: argparse.Namespace) -> None:
         if missing:
             raise CLIError(f"{path} lacks the stages {', '.join(missing)}")
         probes[(str(df["family"].iloc[0]), str(df["teacher"].iloc[0]))] = df
-    t4 = table4(probes, stages)
     try:
-        td = teacher_difference(probes, stages)
+        paths = build_table4(probes, stages, a.out, a.figures)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
-    from ..reports.cl_bands import with_q_intervals
-
-    paths = write_table4(t4, stages, a.out, macro_deltas(probes, stages), td) + plot_continual(
-        with_q_intervals(t4, probes, stages), stages, a.figures)
     _log(f"wrote {len(paths)} files: {', '.join(str(p) for p in paths)}")
 
 

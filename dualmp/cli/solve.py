@@ -124,20 +124,17 @@ def cmd_gather(a: argparse.Namespace) -> None:
     import pandas as pd
 
     from ..scenario import read_instances, read_table
+    from ..solve import unshard
 
     ids = [s.instance_id for s in read_instances(a.instances)][:a.first]  # [:None] is all of them
     for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
         if not inputs:
             continue
         df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in inputs], ignore_index=True)
-        dup = df["instance_id"][df["instance_id"].duplicated()].tolist()
-        missing = sorted(set(ids) - set(df["instance_id"]))
-        extra = sorted(set(df["instance_id"]) - set(ids))
-        if dup or missing or extra:
-            raise CLIError(f"{what} shards do not cover {a.instances} exactly once: "
-                           f"{len(missing)} missing {missing[:3]}, {len(dup)} duplicated {dup[:3]}, "
-                           f"{len(extra)} unknown {extra[:3]}")
-        df = df.set_index("instance_id").loc[ids].reset_index()
+        try:
+            df = unshard(df, ids, what, a.instances)
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
         _write_parquet(df, out)
         _log(f"gathered {len(df)} {what} rows -> {out}")
 

@@ -10,24 +10,17 @@ from .common import (CONFIG_HELP, THREADS_HELP, TEACHER_PLANNERS, CLIError, _loa
 
 def cmd_demos(a: argparse.Namespace) -> None:
     """Successful teacher rollouts -> one row per state-control pair."""
-    import numpy as np
     import pandas as pd
 
-    from ..learning.demos import DEMO_COLUMNS, demo_rows
+    from ..learning.demos import teacher_demos
     from ..scenario import read_table
 
     res = pd.concat([read_table(p, ("instance_id", "success"), "result") for p in a.results], ignore_index=True)
     trj = pd.concat([read_table(p, ("instance_id", "x", "y", "ux", "uy"), "trajectory") for p in a.trajectories],
                     ignore_index=True)
-    ok = set(res.loc[res["success"].astype(bool), "instance_id"])
-    frames = [
-        demo_rows(r.instance_id, a.family, a.teacher, np.stack([r.x, r.y], axis=1), np.stack([r.ux, r.uy], axis=1).reshape(-1, 2))
-        for r in trj[trj["instance_id"].isin(ok)].sort_values("instance_id").itertuples(index=False)
-    ]
-    out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(DEMO_COLUMNS))
-    out["step"] = out["step"].astype("int64")
+    out, n_ok = teacher_demos(res, trj, a.family, a.teacher)
     _write_parquet(out, a.out)
-    _log(f"demos {a.family}/{a.teacher}: {len(ok)}/{len(res)} successful teacher rollouts, {len(out)} rows -> {a.out}")
+    _log(f"demos {a.family}/{a.teacher}: {n_ok}/{len(res)} successful teacher rollouts, {len(out)} rows -> {a.out}")
 
 
 def cmd_train(a: argparse.Namespace) -> None:
@@ -53,16 +46,11 @@ def cmd_train(a: argparse.Namespace) -> None:
     n_boot = len(demos)
     if a.init:
         # a DAgger round: fine-tune the previous model on bootstrap + every round's relabels
-        from ..learning.dagger import DAGGER_COLUMNS, DaggerSettings, mixture
+        from ..learning.dagger import DAGGER_COLUMNS, DaggerSettings, mixture, pooled_rounds
 
         dag_cfg = _dagger_section(cfg, a.section)
         train_cfg.update({k: dag_cfg[k] for k in ("epochs", "lr") if k in dag_cfg})
-        parts = []
-        for i, path in enumerate(a.dagger or []):
-            d = read_table(path, DAGGER_COLUMNS, "DAgger relabel")
-            d["traj_id"] = f"{i}:" + d["traj_id"].astype(str)  # keep the rounds' trajectories apart
-            parts.append(d)
-        dagger = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
+        dagger = pooled_rounds([read_table(path, DAGGER_COLUMNS, "DAgger relabel") for path in a.dagger or []])
         unknown = sorted(set(dagger["instance_id"]) - set(scenarios))
         if unknown:
             raise CLIError(f"DAgger relabels refer to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")

@@ -132,11 +132,23 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
     return rows[list(DAGGER_COLUMNS)], pd.DataFrame(summary, columns=list(SUMMARY_COLUMNS))
 
 
+def pooled_rounds(rounds: list[pd.DataFrame]) -> pd.DataFrame:
+    """Every DAgger round's relabels (DAGGER_COLUMNS) in one frame, the round's index
+    prefixed to each ``traj_id`` (``0:dagger3``) so that trajectories of different
+    rounds on one instance stay apart; an empty frame when there are none."""
+    parts = []
+    for i, d in enumerate(rounds):
+        d = d.copy()
+        d["traj_id"] = f"{i}:" + d["traj_id"].astype(str)
+        parts.append(d)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
+
+
 def mixture(bootstrap: pd.DataFrame, dagger: pd.DataFrame, replay: float) -> pd.DataFrame:
     """Bootstrap and DAgger rows with ``sample_weight``s giving the bootstrap rows
     the share ``replay`` of every epoch's draw (all of it when there are no
     relabels).  Trajectory ids keep the two apart (``boot`` / ``dagger{k}``;
-    a round prefix is the caller's)."""
+    a round prefix is ``pooled_rounds``')."""
     if not 0.0 < replay < 1.0:
         raise ValueError(f"replay must be in (0, 1), got {replay}")
     b = bootstrap.copy()

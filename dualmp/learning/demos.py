@@ -41,6 +41,21 @@ def demo_rows(instance_id: str, family: str, teacher: str, states: np.ndarray, c
     }, columns=list(DEMO_COLUMNS))
 
 
+def teacher_demos(results: pd.DataFrame, trajectories: pd.DataFrame, family: str,
+                  teacher: str) -> tuple[pd.DataFrame, int]:
+    """The bootstrap demonstrations of a teacher: rows of its trajectories on the instances
+    its results mark successful (strictly verified), in instance order; and how many
+    instances that is.  ``trajectories`` holds one row per instance with the arrays x, y, ux, uy."""
+    ok = set(results.loc[results["success"].astype(bool), "instance_id"])
+    frames = [
+        demo_rows(r.instance_id, family, teacher, np.stack([r.x, r.y], axis=1), np.stack([r.ux, r.uy], axis=1).reshape(-1, 2))
+        for r in trajectories[trajectories["instance_id"].isin(ok)].sort_values("instance_id").itertuples(index=False)
+    ]
+    out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(DEMO_COLUMNS))
+    out["step"] = out["step"].astype("int64")
+    return out, len(ok)
+
+
 def demos_frame(scenario: Scenario, rollout: Rollout, teacher: str, require_reached: bool = True) -> pd.DataFrame:
     """Demonstration rows of one rollout (the caller keeps only verified successes;
     ``require_reached`` guards against passing a failed rollout by mistake)."""

@@ -242,3 +242,15 @@ def plot_continual(t4: pd.DataFrame, stages: Sequence[str], out_dir: str | Path)
             paths += save_figure(fig, out_dir / f"continual_{what}.{ext}", dpi=150)
         plt.close(fig)
     return paths
+
+
+def build_table4(probes: dict[tuple[str, str], pd.DataFrame], stages: Sequence[str], out_dir: str | Path,
+                 figures_dir: str | Path) -> list[Path]:
+    """Table 4 with its macro deltas and teacher difference, and the continual-learning
+    figures with the Q bands, from the probe frames keyed by (family, teacher)."""
+    from .cl_bands import with_q_intervals  # it builds on the table4 frame
+
+    t4 = table4(probes, stages)
+    td = teacher_difference(probes, stages)
+    return write_table4(t4, stages, out_dir, macro_deltas(probes, stages), td) + plot_continual(
+        with_q_intervals(t4, probes, stages), stages, figures_dir)
