@@ -1,4 +1,4 @@
-"""Thread counts of torch and the BLAS/OpenMP pools, set once per process.
+"""Thread counts of torch and the BLAS/OpenMP pools (numpy's included), set once per process.
 
 Snakemake runs jobs side by side and exports OMP_NUM_THREADS (and the BLAS
 variables) as each job's ``threads:``; the CLI's ``--threads`` defaults to
@@ -32,6 +32,12 @@ def set_threads(n: int | None = None, load_torch: bool = True) -> None:
     n = default_threads() if n is None else max(int(n), 1)
     for var in _BLAS_VARS:
         os.environ[var] = str(n)
+    # numpy's BLAS is loaded already (the CLI imports numpy first): limit its pool at run
+    # time.  Run-time S1 is numpy matrix products at batch one; a multi-threaded BLAS on a
+    # busy machine makes them ~20x slower, not faster.
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=n)
     if not load_torch and "torch" not in sys.modules:
         return
     import torch

@@ -72,7 +72,7 @@ class NumpyPolicy:
         The zero padding rows of the im2col inputs are never written, so they stay zero."""
         bufs = self._bufs.get(B)
         if bufs is None:
-            L, k = self.cfg.context_len, self.cfg.kernel
+            L = self.cfg.context_len
             bufs = [np.zeros((B, L, w.shape[0]), dtype=np.float32) for w, _ in self._conv]
             bufs.append(np.empty((B, self.cfg.head_in), dtype=np.float32))
             self._bufs[B] = bufs
