@@ -186,7 +186,7 @@ configurations:
     s2: {planner: mpc}
     mc: &mc_ours_warm {mode: mc, warm: true, handover: interleave, path_floor: 0.4, quality_threshold: 0.5,
                        quality_action: polish}
-  # (ours, issue 13) DMP-Warm with the warm start gated on the rejected rollout's
+  # (ours) DMP-Warm with the warm start gated on the rejected rollout's
   # confidence: 0.75 was the best gating threshold on the probe split (docs/results.md;
   # no threshold beat the cold DMP-MPC there): Table 5's third row beside cold and always-warm
   DMP-Warm-gated:
@@ -207,7 +207,7 @@ configurations:
     s1: {teacher: cbf, stage: dagger1, planner: *s1_ours}
     s2: {planner: mpc}
     mc: *mc_ours_mpc
-  # (ours, issue 13) both S2s under one MC: DMP-CBF's S1 and MC, and per escalated instance
+  # (ours) both S2s under one MC: DMP-CBF's S1 and MC, and per escalated instance
   # the S2 with the least expected time per success within the budget, from models of each
   # S2's success and time by difficulty fitted on the train split (data/portfolio/), then
   # the other when the first fails and it often solves what the first cannot (docs/dual.md)
@@ -360,7 +360,7 @@ figures:
   quality_visuals: [[BT, 6]]
   family_instance: 0
 
-# The generalisation matrix (issue 13, reports/tables/generalisation.*): every
+# The generalisation matrix (reports/tables/generalisation.*): every
 # teacher's base S1 of each family (and the generalist, trained on the pooled
 # train splits of `families`) run on the first `eval_count` eval instances of
 # every family, as the NN arm (`nn`), the dual arm (`dual`, S2 unchanged) and the
