@@ -1,4 +1,4 @@
-"""How close a portfolio MC can come to issue 13's target, from the result rows.
+"""How close a portfolio MC can come to its target, from the result rows.
 
 The target asks the portfolio (DMP-CBF's S1 and MC, CBF or MPC per escalated
 instance) for DMP-MPC's success at DMP-CBF's runtime.  Whether that is reachable
@@ -98,7 +98,7 @@ def write_portfolio_bound(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
                      *(f"{d[f'{k}_x_faster']:.2f} [{d[f'{k}_x_lo']:.2f}, {d[f'{k}_x_hi']:.2f}]"
                        for k in ("portfolio", "oracle")), str(d["mpc_calls_needed"])])
     md = ("# The portfolio MC against an oracle over the same parts\n\n"
-          "Target (issue 13): success >= the better of DMP-CBF and DMP-MPC in every family, mean runtime within "
+          "The portfolio's target: success >= the better of DMP-CBF and DMP-MPC in every family, mean runtime within "
           "10 % of the faster. The oracle knows each instance's outcomes: DMP-CBF where it succeeds, else MPC "
           "alone's call where that succeeds, else no S2 call (`dualmp.reports.portfolio_bound`). 'faster': the "
           "smaller mean runtime of DMP-CBF and DMP-MPC. Intervals: paired bootstrap over instances, stratified "
