@@ -2,8 +2,8 @@
 
 `reports/results/paper/{family}/{configuration}.parquet` are the result rows of
 the paper-scale run (`config/config.yaml`; trajectories left out), `run.json`
-beside them says which families the run has covered so far and from which
-commit, and `tables/` holds the tables built from exactly those rows.
+beside them says that the run is complete, from which commit, and what every
+committed file is, and `tables/` holds the tables built from exactly those rows.
 Rebuilding the tables from the committed rows with today's code must give the
 committed files (the printed tables exactly, the CSVs to 1e-9): a table that no longer follows from its data,
 or code that changes a published number, fails here.
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+import re
 
 import pandas as pd
 from pandas.testing import assert_frame_equal
@@ -35,6 +36,34 @@ def run() -> dict:
     assert sorted(p.name for p in RUN.iterdir() if p.is_dir() and p.name not in ("tables", "figures", "generalisation", "continual")) == sorted(fams), \
         f"{RUN} must hold one directory per family of run.json, and no other"
     return meta
+
+
+def _listed_files(run: dict, pattern: str) -> set[Path]:
+    """The committed files one `artefacts` pattern of run.json names (`{family}` stands for
+    each family of the run; a matched directory stands for the files under it)."""
+    globs = [pattern.format(family=f) for f in run["families"]] if "{family}" in pattern else [pattern]
+    found: set[Path] = set()
+    for g in globs:
+        hits = {f for h in RUN.glob(g) for f in ([h] if h.is_file() else h.rglob("*")) if f.is_file()}
+        assert hits, f"run.json lists {g}, which names no committed file"
+        found |= hits
+    return found
+
+
+def test_run_json_says_the_run_is_complete_and_names_every_committed_file(run):
+    """run.json is the run's provenance: complete, over every family of config/config.yaml, from
+    one commit, and each committed file is named by one of its `artefacts` entries (which
+    all exist): a run.json that regresses to a partial run or a stale list fails here."""
+    assert run["complete"] is True
+    assert run["families"] == cfgmod.load([str(CONFIG)])["families"]
+    assert re.fullmatch(r"[0-9a-f]{7,40}", run["commit"])
+    listed: set[Path] = set()
+    for entry in run["artefacts"]:
+        assert entry["what"].strip() and entry["files"], entry
+        for pattern in entry["files"]:
+            listed |= _listed_files(run, pattern)
+    committed = {p for p in RUN.rglob("*") if p.is_file() and p.name != "run.json"}
+    assert not committed - listed, f"committed but not in run.json: {sorted(str(p.relative_to(RUN)) for p in committed - listed)[:10]}"
 
 
 def _same_csv(a: Path, b: Path) -> bool:
@@ -88,7 +117,7 @@ def test_the_comparison_sees_a_changed_number(tmp_path):
 def test_generalisation_rebuilds_from_the_committed_rows(tmp_path, run):
     """The paper-scale generalisation matrix (`generalisation/{teacher}/{S1}.parquet`, the
     `dualmp generalise` rows) gives the committed table."""
-    assert "generalisation" not in run.get("not_yet", {})  # committed since session 7
+    assert any("generalisation/*/*.parquet" in e["files"] for e in run["artefacts"])
     from dualmp.configurations import S2_PLANNERS
     from dualmp.generalise import GENERALIST
 
@@ -126,7 +155,7 @@ def _rebuild_table4(cl_dir: Path, cfg: dict, tmp_path: Path) -> Path:
 
 def test_table4_rebuilds_from_the_committed_probe_rows(tmp_path, run):
     """Table 4 at paper scale."""
-    assert "continual" not in run.get("not_yet", {})
+    assert any("continual/*/*/probe.parquet" in e["files"] for e in run["artefacts"])
     cfg = cfgmod.load([str(CONFIG)])
     assert cfg["families"] == run["families"]
     assert _same_files(_rebuild_table4(RUN / "continual", cfg, tmp_path), RUN / "tables") == TABLE4
