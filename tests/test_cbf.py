@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from dualmp.dynamics import Drift, step_np
 from dualmp.geometry import in_bounds, path_clearance, signed_distance
@@ -164,11 +164,9 @@ def test_feasible_step_keeps_swept_disc_clear(x: float, y: float, barrier: str, 
             return float(distance_h(p, sc.obstacles, ctrl.inflate_by)[0].min())
         return float(superellipse_h(p, ctrl.centres, ctrl.axes, 10.0)[0].min())
 
-    if h(state) < 0:
-        return  # not a safe state to begin with
+    assume(h(state) >= 0)  # the guarantee is about safe states only
     u = ctrl.control(state, 0)
-    if ctrl.stats["fallbacks"]:
-        return
+    assume(not ctrl.stats["fallbacks"])  # and about steps where the hard QP is feasible
     xn = step_np(state, u, sc.coef, sc.dt, sc.u_max)
     assert h(xn) >= -1e-9  # forward invariance of {h >= 0} in discrete time, drift included
     seg = path_clearance(np.stack([state, xn]), sc.obstacles).min()
