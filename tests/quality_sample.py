@@ -1,9 +1,9 @@
 """The stored sample of tests/test_quality_bar.py: non-timing results of NN, DMP-CBF
 (interleave) and DMP-CBF (restart) on hand-made scenarios, with an untrained, lively
 S1 policy (seeded).  Uses only APIs that predate the quality bar and the comfort
-preference, so the stored file was written by the code before them:
+preference, so the stored file was written by code without them (commit 64eceb9):
 
-    PYTHONPATH=<checkout before issue 11>:tests python tests/quality_sample.py tests/data/quality_sample.npz
+    PYTHONPATH=<checkout of 64eceb9>:tests python tests/quality_sample.py tests/data/quality_sample.npz
 """
 from __future__ import annotations
 

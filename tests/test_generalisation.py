@@ -1,4 +1,4 @@
-"""The generalisation matrix (issue 13): the generalist's pooled training set, the
+"""The generalisation matrix: the generalist's pooled training set, the
 MC's out-of-distribution guard, and the matrix table."""
 from __future__ import annotations
 

@@ -217,7 +217,7 @@ def test_jit_files_stay_out_of_the_working_directory(tmp_path):
         assert left == ([] if run == "build" else [".so"]), (run, left)
 
 
-# ---------------------------------------------------------------- inside the margin (issue 15)
+# ---------------------------------------------------------------- inside the margin (the softened NLP)
 @pytest.fixture(scope="module")
 def segment_rows():
     import casadi as ca

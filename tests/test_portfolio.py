@@ -1,4 +1,4 @@
-"""The portfolio MC (issue 13): features, the learnt per-solver model, the choice of S2
+"""The portfolio MC: features, the learnt per-solver model, the choice of S2
 within the budget, the second try, and that with one S2 it is the single-S2 MC."""
 from __future__ import annotations
 

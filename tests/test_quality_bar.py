@@ -1,6 +1,6 @@
-"""Issue 11: the S1 comfort preference and the MC's quality bar (threshold, clearance
+"""The S1 comfort preference and the MC's quality bar (threshold, clearance
 floor, S2 polish or escalation).  Defaults change nothing (a stored sample written by
-the code before them); the preference never admits a step the hard test rejects; a
+code without them, commit 64eceb9); the preference never admits a step the hard test rejects; a
 polish is returned only when it verifies and scores higher."""
 from __future__ import annotations
 
@@ -44,11 +44,11 @@ def test_skim_is_verified_but_poor():
     assert low_clearance_stretches(sc, SKIM, 0.005) == []
 
 
-# ---------------------------------------------------------------- defaults are today's
+# ---------------------------------------------------------------- defaults change nothing
 def test_defaults_reproduce_the_stored_sample():
     """tau = 0 (with the polish action chosen, so only the threshold keeps it off) and the
-    comfort preference off: every non-timing result and every state is as the code before
-    issue 11 wrote them (tests/quality_sample.py).  Discrete results exactly; floats to 1e-3:
+    comfort preference off: every non-timing result and every state is as code without
+    them (commit 64eceb9) wrote them (tests/quality_sample.py).  Discrete results exactly; floats to 1e-3:
     the S1 network's rounding depends on the CPU's kernels (the file was written on another
     machine; on an AMD EPYC the largest difference is 1.4e-4 m of path length)."""
     stored = np.load(SAMPLE)

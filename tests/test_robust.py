@@ -1,4 +1,4 @@
-"""Issue 15: every planner on scenarios users bring (tight starts, narrow gaps, odd
+"""Every planner on scenarios users bring (tight starts, narrow gaps, odd
 workspaces): solved, or failed with a status and a reason; never an exception, and
 never a success that the strict verifier rejects.
 
