@@ -43,6 +43,66 @@ def _snake(cwd, *args, check=True):
     return proc
 
 
+def _md_rows(block: str) -> list[list[str]]:
+    """The body rows of the Markdown tables in a block of text (each header and separator dropped)."""
+    cells = [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in block.splitlines() if ln.startswith("|")]
+    sep = [i for i, c in enumerate(cells) if set("".join(c)) <= set("-: ")]
+    return [c for i, c in enumerate(cells) if i not in sep and i + 1 not in sep]
+
+
+def assert_comparison_md(text: str, reg: dict, families: list[str], per_family: int) -> None:
+    """comparison.md as `dualmp.reports.tables.write_comparison` must write it for this registry:
+    in Table 2 one row per metric for each whole-split configuration with a `compare` row (and no
+    other configuration), its Paper cell the paper's published number; in each Table 3 block one
+    row per (such configuration, family); and the caveats for families or instance counts that
+    differ from the paper's."""
+    from dualmp.reports.tables import PAPER_FAMILIES, PAPER_TABLE2, PAPER_TABLE3, TABLE2_METRICS, TABLE3_METRICS
+
+    assert text.startswith("# Our results beside the paper's\n")
+    compared = {c.label: c.compare for c in reg.values() if c.compare and c.eval_count is None}
+    assert compared, "no configuration of the registry is set beside a paper row"
+    blocks = dict(re.findall(r"^#{2,3} (.+)\n((?:(?!#{2,3} ).*\n?)*)", text, flags=re.M))
+    key_of = {head: key for key, head, *_ in TABLE2_METRICS}
+    t2 = [r[:5] for r in _md_rows(blocks["Table 2 (macro-average over families)"])]
+    assert sorted((r[0], r[1], r[2]) for r in t2) == sorted(
+        (label, row, head) for label, row in compared.items() for head in key_of)
+    for label, row, head, ours, paper in t2:
+        key = "q_mean" if key_of[head] == "q_authors_mean" else key_of[head]
+        assert re.match(r"[-+]?\d|—$", ours), (label, head, ours)  # a number, or — where there is none (no success)
+        assert float(paper) == pytest.approx(PAPER_TABLE2[row][key], rel=1e-3), (label, head)
+    for key, title in TABLE3_METRICS:
+        paper_key = "q_mean" if key == "q_authors_mean" else key
+        t3 = _md_rows(blocks[title])
+        assert sorted((r[0], r[1]) for r in t3) == sorted((label, f) for label in compared for f in families), title
+        for label, fam, ours, paper, *_ in t3:
+            want = PAPER_TABLE3[paper_key].get(compared[label], {}).get(fam)
+            assert (paper == "—") if want is None else float(paper) == pytest.approx(want, rel=1e-3), (title, label, fam)
+    assert ("**Families differ**" in text) == (tuple(families) != PAPER_FAMILIES)
+    assert (f"**Instances per family**: ours {per_family}," in text) == (per_family != 500)
+
+
+def test_comparison_check_on_the_committed_paper_scale_file(root):
+    """The check above on the committed paper-scale comparison.md passes, and fails on a copy
+    with one configuration's row or one paper number changed."""
+    import json
+
+    from dualmp import config as cfgmod
+    from dualmp.configurations import registry
+
+    run = root / "reports/results/paper"
+    reg = registry(cfgmod.load([root / "config/config.yaml"]))
+    families = json.loads((run / "run.json").read_text())["families"]
+    text = (run / "tables/comparison.md").read_text()
+    assert_comparison_md(text, reg, families, 500)
+    dropped = "\n".join(ln for ln in text.splitlines() if not ln.startswith("| DMP-CBF (paper) | DMP-CBF | Mean Q |"))
+    changed = text.replace("| 5708 |", "| 6708 |", 1)
+    for bad in (dropped, changed):
+        with pytest.raises(AssertionError):
+            assert_comparison_md(bad, reg, families, 500)
+    with pytest.raises(AssertionError):
+        assert_comparison_md(text, reg, families, 100)  # the instance-count caveat must match
+
+
 @pytest.mark.slow
 def test_instances_stage_end_to_end(tmp_path, root, test_cfg):
     _copy_workflow(root, tmp_path)
@@ -128,7 +188,8 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     assert list(dict.fromkeys(ab["planner"])) == list(test_cfg["ablation"])
     t1 = pd.read_csv(tmp_path / "reports/tables/table1.csv").set_index("name")
     assert list(t1.index) == planners
-    assert (tmp_path / "reports/tables/comparison.md").exists()
+    assert_comparison_md((tmp_path / "reports/tables/comparison.md").read_text(), reg, merged["families"],
+                         merged["splits"]["eval"]["count"])
     # the runtime-quality figure: one row per configuration, the test overlay's tau sweep joined
     pareto = pd.read_csv(tmp_path / "reports/tables/pareto.csv")
     assert list(pareto["planner"]) == planners
@@ -266,9 +327,9 @@ def _png_size(path):
 
 
 def _check_report_artefacts(tmp_path, cfg, planners, fams, whole):
-    """`planners`: the registry; `whole`: those without eval_count (the charts and the Q
-    components hold these, as Tables 2 and 3 do)."""
-    """The issue-12 artefacts of `all`: present, well-formed, and equal to a recomputation."""
+    """The report artefacts of `all` beyond the tables: present, well-formed, and equal to a
+    recomputation.  `planners`: the registry; `whole`: those without eval_count (the charts
+    and the Q components hold these, as Tables 2 and 3 do)."""
     r = tmp_path / "reports"
     n_eval = cfg["splits"]["eval"]["count"]
     # family figures (MPC and DMP-MPC trajectories), the paper's grid, the quality visuals
