@@ -133,7 +133,7 @@ def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: floa
         "(`build_s`) is excluded; CPU ms is the process time of the same call. Per-step times: median over instances of each instance's median / p90 "
         "solver time per step.",
         "",
-        "Targets (issue): CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
+        "Targets: CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
         "",
         "| variant | family | n | success % | paper % | mean ms | p90 ms | CPU ms | target ms | paper ms | step median ms | step p90 ms | build s |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -217,7 +217,7 @@ def run_s1(args, cfg: dict, log=print) -> None:
         f"Wall time {(time.perf_counter() - t0) / 60:.1f} min. Success is the strict check. Training time is the "
         "sum of the per-epoch times in the model's training log (one thread; data preparation excluded; for a "
         "DAgger stage, the fine-tuning only).", "",
-        "Targets (issue): NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
+        "Targets: NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
         "| model | family | n | success % | paper % | mean ms | median ms | p90 ms | paper ms | train s | paper train s | demos (traj / rows) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]

@@ -1,4 +1,4 @@
-"""`dualmp bench robust`: every planner on a fixed set of tight scenarios (issue 15).
+"""`dualmp bench robust`: every planner on a fixed set of tight scenarios.
 
 The set is `tight.robust_set(n)` (reproducible, any prefix the same).  Per
 planner: strict success on the scenarios that have a path for the disc,

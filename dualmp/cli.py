@@ -362,7 +362,7 @@ def cmd_train(a: argparse.Namespace) -> None:
     _log(f"{what} in {time.perf_counter() - t0:.1f} s -> {a.out}")
 
 
-# ---------------------------------------------------------------- generalisation (issue 13)
+# ---------------------------------------------------------------- generalisation
 def cmd_generalise(a: argparse.Namespace) -> None:
     from .torch_setup import set_threads
 

@@ -35,7 +35,7 @@ STAGE_RE = re.compile(r"^(base|dagger([1-9][0-9]*))$")
 _TOP_KEYS = {"label", "compare", "s1", "s2", "mc", "eval_count"}
 _S1_KEYS = {"teacher", "stage", "planner"}
 _S2_KEYS = {"planner", "settings"}
-PORTFOLIO = "portfolio"  # s2.planner of a portfolio of S2s (issue 13)
+PORTFOLIO = "portfolio"  # s2.planner of a portfolio of S2s
 _PORTFOLIO_KEYS = {"planner", "solvers", "settings", "options"}
 _MC_KEYS = {"mode", "warm"}  # plus the fields of DualSettings
 

@@ -1,4 +1,4 @@
-"""The generalisation matrix (issue 13): an S1 trained on one family run on others.
+"""The generalisation matrix: an S1 trained on one family run on others.
 
 For each teacher and each S1 (a family's base model, or the generalist
 trained on the pooled train splits), three arms run on the first
@@ -12,7 +12,7 @@ trained on the pooled train splits), three arms run on the first
   the runtime reference.
 
 The arms run interleaved, instance by instance, in one process, so the load of
-a shared machine falls on all of them alike: the runtime ratio the issue bounds
+a shared machine falls on all of them alike: the runtime ratio the target bounds
 (dual over S2 alone, <= 1.1) is only meaningful between runs made side by side.
 
 Each arm is its registry entry with the S1 swapped for this teacher's base

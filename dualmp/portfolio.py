@@ -1,4 +1,4 @@
-"""The portfolio MC's learnt models of each S2 (issue 13): success and time by difficulty.
+"""The portfolio MC's learnt models of each S2: success and time by difficulty.
 
 The portfolio MC (``planners/portfolio.py``) picks, per escalated instance, which
 S2 to call.  It asks this module what each S2 is likely to do there: the chance it

@@ -1,4 +1,4 @@
-"""Tight scenarios: what users bring, which the benchmark families never contain (issue 15).
+"""Tight scenarios: what users bring, which the benchmark families never contain.
 
 The families keep start and goal at least 0.9 m from every rectangle inside a
 20 × 20 (or 60 × 60) square.  Here everything sits at the edge of what the
@@ -39,7 +39,7 @@ MIN_CLEAR = 1e-3  # m beyond r_body: the tightest legal start or goal we draw
 
 @dataclass(frozen=True)
 class TightSpec:
-    """What a draw may contain (defaults: the issue's ranges)."""
+    """What a draw may contain (defaults: the ranges the robustness benchmark draws from)."""
 
     width: tuple[float, float] = (3.0, 40.0)  # workspace width (m)
     aspect: tuple[float, float] = (0.25, 4.0)  # height / width, log-uniform

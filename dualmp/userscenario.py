@@ -1,4 +1,4 @@
-"""Scenarios written by hand (YAML or JSON), read like an instance set (issue 15).
+"""Scenarios written by hand (YAML or JSON), read like an instance set.
 
 A file holds one scenario (a mapping), a list of them, or a mapping with a
 `scenarios:` list.  Keys of a scenario (README "Your own scenarios"):

@@ -211,7 +211,7 @@ def test_registry_entry_resolves_both_solvers_and_keeps_single_s2_settings(root)
     assert pf.s2.solvers[1].settings == reg["MPC"].s2.settings  # each solver's defaults, complete
     assert pf.s1 == reg["DMP-CBF"].s1 and pf.mc == reg["DMP-CBF"].mc
     assert pf.portfolio_path("LS") == "data/portfolio/LS.parquet" and reg["DMP-CBF"].portfolio_path("LS") is None
-    assert set(reg["DMP-CBF"].settings()["s2"]) == {"planner", "settings"}  # the single-S2 form as before
+    assert set(reg["DMP-CBF"].settings()["s2"]) == {"planner", "settings"}  # the single-S2 form
     with pytest.raises(ValueError, match="--portfolio"):
         pf.build("x.pt")
     bad = [({"options": {"second_mn": 0.3}}, "s2.options.second_mn.*second_min"),

@@ -15,7 +15,7 @@ from dualmp.geometry import in_bounds, min_signed_distance, path_clearance, segm
 from dualmp.routing import arc_lengths, point_at, project, project_window, resample, shortest_path
 
 BOUNDS = (-10.0, 10.0, -10.0, 10.0)
-REL_TOL = 0.02  # the requirement
+REL_TOL = 0.02  # the routing's required accuracy
 REL_TIGHT = 0.005  # what the 15° circumscribed arcs should achieve
 
 

@@ -21,7 +21,7 @@ attempt; a verified S1 (or interleaved) trajectory below the quality bar
 (``polish.polish``) or re-solved by S2 from the start, and the better of the
 two is returned (docs/dual.md).
 
-Portfolio (ours, issue 13): given a ``Portfolio`` of S2s, step 2 asks its learnt
+Portfolio (ours): given a ``Portfolio`` of S2s, step 2 asks its learnt
 models which S2 to call within the remaining budget (their predicted times replace
 the online time model there), and the other may follow when the first fails
 (``planners/portfolio.py``); the first S2 listed is ``self.s2`` for everything else.
@@ -299,7 +299,7 @@ class DualPlanner:
         self.ood_threshold = float(ood_threshold)
         if portfolio is not None and mode != "mc":
             raise ValueError("a portfolio of S2s needs the metacognitive controller (mode mc), not the gate")
-        self.portfolio = portfolio  # (ours, issue 13) several S2s and the learnt choice between them
+        self.portfolio = portfolio  # (ours) several S2s and the learnt choice between them
         self.s1, self.s2 = s1, (portfolio.primary if portfolio is not None and s2 is None else s2)
         self.mode, self.threshold, self.warm = mode, float(threshold), bool(warm)
         if not warm_confidence >= 0:
@@ -589,7 +589,7 @@ class DualPlanner:
     def _quality_bar(self, sc: Scenario, ro: Rollout, other: Rollout | None, system: str, corr: float,
                      out: DualOutcome, budget_s: float, t0: float) -> tuple[Rollout, DualOutcome]:
         """A verified S1 (or interleaved) trajectory against the quality bar: Q >= tau and a
-        disc gap >= clearance_floor.  Above it, it is returned as before.  Below it, with
+        disc gap >= clearance_floor.  Above it, it is returned unchanged.  Below it, with
         ``quality_action: polish`` S2 polishes its low-clearance stretches (``polish.polish``;
         its time is S2 time), with ``escalate`` S2 solves the query from the start (the
         budget check applies); the new trajectory is returned only if it verifies and is

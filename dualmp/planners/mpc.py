@@ -44,7 +44,7 @@ to the shifted previous plan, and gives up (status "infeasible") after
 `max_fallback` failures in a row or when no safe control is left.  A cheap
 sampled check rejects a first control whose next segment would hit a rectangle.
 
-Inside the margin (ours, issue 15): where the route ahead runs through a gap
+Inside the margin (ours): where the route ahead runs through a gap
 narrower than 2·margin, or the robot is more than `soft_trigger` inside the
 margin (a tight start), the step is solved with the softened variant of the
 NLP (`_build_nlp(tight=True)`: margins per stage and slot, bent to the gap or

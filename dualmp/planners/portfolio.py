@@ -1,4 +1,4 @@
-"""The portfolio MC's S2 choice (issue 13): which S2 to call on an escalated instance.
+"""The portfolio MC's S2 choice: which S2 to call on an escalated instance.
 
 With both CBF and MPC at hand, the MC asks the learnt model (``dualmp.portfolio``)
 what each would do on this query, drops the ones whose predicted time does not fit

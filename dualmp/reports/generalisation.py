@@ -1,4 +1,4 @@
-"""The generalisation matrix (issue 13): table and heat maps.
+"""The generalisation matrix: table and heat maps.
 
 Input: the matrix rows (``dualmp generalise``: one row per arm, instance and
 S1 source; the ``S2`` arm, S2 alone, ran beside the others on each instance).
@@ -27,7 +27,7 @@ from ..generalise import ARMS, GENERALIST  # noqa: E402
 from ..io import write_csv, write_text  # noqa: E402
 from .tables import CI_NOTE, Cell, _bool, _boot_cell, _rate_cell, _ratio_of_means, paired_bootstrap  # noqa: E402
 
-TARGET = 1.1  # the issue's bound on the dual arm's mean runtime over S2 alone's
+TARGET = 1.1  # the target bound on the dual arm's mean runtime over S2 alone's
 
 
 def _arm(rows: pd.DataFrame, arm: str, ids: list[str]) -> pd.DataFrame:

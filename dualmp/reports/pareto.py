@@ -1,4 +1,4 @@
-"""The runtime–quality trade-off (issue 11): mean runtime against mean Q per configuration.
+"""The runtime–quality trade-off: mean runtime against mean Q per configuration.
 
 One point per configuration of the registry, from the result files the tables
 read (``{results_dir}/{family}/{planner}.parquet``): the family-averaged mean

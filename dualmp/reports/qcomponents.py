@@ -1,8 +1,8 @@
 """The quality components table: mean η_path, η_smooth, η_clear and Q per planner and family.
 
 Why: Q is a geometric mean, and which of its three terms pulls a planner down
-(for S1: η_clear) is the interesting part; it used to be typed into
-docs/results.md by hand.  Means are over the *successful* rollouts (Q and its
+(for S1: η_clear) is the interesting part, so it is a table built from the rows, not
+numbers typed into docs/results.md.  Means are over the *successful* rollouts (Q and its
 terms are NaN for failures), with the 95 % percentile-bootstrap intervals of
 ``tables.bootstrap_ci``; the "Macro" rows average the per-family means with the
 stratified ``tables.macro_bootstrap_ci``, the same averaging as Table 2.

@@ -92,7 +92,7 @@ def index_note(index):
     return f"eval index {index} was configured, but this run has {n} eval instances: index {index} mod {n} = {index % n} is shown"
 
 
-# The generalisation matrix (issue 13, generalisation.smk): its families, its S1 sources
+# The generalisation matrix (generalisation.smk): its families, its S1 sources
 # (each family's base model and the generalist) and its instance count.
 from dualmp.generalise import GENERALIST, arms as _gen_arms, settings as _gen_settings
 

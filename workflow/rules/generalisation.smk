@@ -1,4 +1,4 @@
-# The generalisation matrix (issue 13, ours): each teacher's base S1 of every matrix
+# The generalisation matrix (ours): each teacher's base S1 of every matrix
 # family, and one generalist S1 trained on their pooled train splits, run on the first
 # generalisation.eval_count eval instances of every matrix family (arms NN, DMP,
 # DMP-guard and the runtime reference S2 alone, interleaved per instance in one job:

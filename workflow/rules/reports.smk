@@ -234,7 +234,7 @@ rule tables:
         "--out reports/tables > {log} 2>&1"
 
 
-# The runtime-quality trade-off (issue 11): every configuration of the registry,
+# The runtime-quality trade-off: every configuration of the registry,
 # the quality-threshold sweeps joined in threshold order, the Pareto front.
 rule pareto:
     input:
