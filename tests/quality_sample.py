@@ -1,9 +1,10 @@
 """The stored sample of tests/test_quality_bar.py: non-timing results of NN, DMP-CBF
 (interleave) and DMP-CBF (restart) on hand-made scenarios, with an untrained, lively
-S1 policy (seeded).  The stored file was written by the code before the quality bar
-and the comfort preference (its planners took these options as keyword arguments:
-``PYTHONPATH=<that checkout>:tests python tests/quality_sample.py OUT.npz``); the
-planners here are the same, built with the settings dataclasses.
+S1 policy (seeded).  The stored file was written by commit 64eceb9, before the
+quality bar and the comfort preference, whose planners took these options as keyword
+arguments (``PYTHONPATH=<checkout of 64eceb9>:tests python tests/quality_sample.py
+tests/data/quality_sample.npz`` there); the planners here are the same, built with the
+settings dataclasses.
 """
 from __future__ import annotations
 

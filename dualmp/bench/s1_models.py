@@ -74,7 +74,7 @@ def run_s1(args, cfg: dict, log=print) -> None:
         f"Wall time {(time.perf_counter() - t0) / 60:.1f} min. Success is the strict check. Training time is the "
         "sum of the per-epoch times in the model's training log (one thread; data preparation excluded; for a "
         "DAgger stage, the fine-tuning only).", "",
-        "Targets (issue): NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
+        "Targets: NN mean planning time ≤ 25 ms; success ≥ the paper's NN row; training ≤ 120 s per model.", "",
         "| model | family | n | success % | paper % | mean ms | median ms | p90 ms | paper ms | train s | paper train s | demos (traj / rows) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]

@@ -88,7 +88,7 @@ def write_s2_report(df: pd.DataFrame, out: Path, cfg: dict, n: int, wall_s: floa
         "(`build_s`) is excluded; CPU ms is the process time of the same call. Per-step times: median over instances of each instance's median / p90 "
         "solver time per step.",
         "",
-        "Targets (issue): CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
+        "Targets: CBF success ≥ paper, mean time ≤ paper; MPC success ≥ paper at a mean time ≤ paper/10.",
         "",
         "| variant | family | n | success % | paper % | mean ms | p90 ms | CPU ms | target ms | paper ms | step median ms | step p90 ms | build s |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",

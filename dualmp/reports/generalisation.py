@@ -1,4 +1,4 @@
-"""The generalisation matrix (issue 13): table and heat maps.
+"""The generalisation matrix: table and heat maps.
 
 Input: the matrix rows (``dualmp cross-family-solve``: one row per arm, instance and
 S1 source; the ``S2`` arm, S2 alone, ran beside the others on each instance).
@@ -30,7 +30,7 @@ from .load import as_bool  # noqa: E402
 from .render import md_table  # noqa: E402
 from .stats import paired_bootstrap, ratio_of_means  # noqa: E402
 
-TARGET = 1.1  # the issue's bound on the dual arm's mean runtime over S2 alone's
+TARGET = 1.1  # the target bound on the dual arm's mean runtime over S2 alone's
 
 
 def _arm(rows: pd.DataFrame, arm: str, ids: list[str]) -> pd.DataFrame:
