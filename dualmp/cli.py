@@ -8,6 +8,7 @@ from pathlib import Path
 
 from . import __version__
 from . import config as cfgmod
+from .config_reads import select
 from .io import CorruptFileError
 
 # Heavy libraries (pandas, torch, CasADi, matplotlib) are imported inside the
@@ -39,7 +40,7 @@ def cmd_instances(a: argparse.Namespace) -> None:
     if a.family not in cfg["family_params"]:
         raise CLIError(f"family {a.family!r} has no entry under family_params")
     if a.split not in cfg["splits"]:
-        raise CLIError(f"split {a.split!r} is not one of {sorted(cfg['splits'])}")
+        raise CLIError(f"split {a.split!r} has no entry under splits")
     t0 = time.perf_counter()
     scenarios = generate_split(a.family, a.split, cfg)
     write_instances(scenarios, a.out)
@@ -922,6 +923,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging()
     try:
+        if getattr(args, "config", None):  # the subcommand sees only what it declares (dualmp/config_reads.py)
+            args.config = select(cfgmod.load(args.config), args.command, vars(args))
         args.func(args)
     except Exception as exc:
         if not isinstance(exc, _user_errors()):

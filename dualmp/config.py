@@ -76,8 +76,12 @@ def validate(cfg: Any, where: str = "config") -> dict:
     return cfg
 
 
-def load(paths: list[str | Path] | str | Path) -> dict:
-    """Load one config file or merge several in order, then validate."""
+def load(paths: list[str | Path] | str | Path | dict) -> dict:
+    """Load one config file or merge several in order, then validate.  A dict is a
+    config loaded already (the CLI's selection of what one subcommand reads,
+    dualmp/config_reads.py) and is returned as it is."""
+    if isinstance(paths, dict):
+        return paths
     if isinstance(paths, (str, Path)):
         paths = [paths]
     cfg: dict = {}
