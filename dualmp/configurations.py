@@ -26,6 +26,8 @@ import json
 import re
 from typing import Any, Iterable, Mapping
 
+from . import paths
+
 NAME_RE = re.compile(r"^[A-Za-z0-9]+(-[A-Za-z0-9]+)*$")  # a file-name component and a wildcard value
 TEACHERS = ("cbf", "mpc")
 S2_PLANNERS = {"cbf": "CBF", "mpc": "MPC"}  # registry spelling -> planner name of make_planner
@@ -115,13 +117,13 @@ class Configuration:
     def settings_hash(self) -> str:
         return hashlib.sha256(self.canonical().encode()).hexdigest()[:12]
 
-    def model_path(self, family: str, models_dir: str = "data/models") -> str | None:
+    def model_path(self, family: str, models_dir: str = paths.MODELS_DIR) -> str | None:
         """The S1 checkpoint this configuration evaluates on ``family`` (None without S1)."""
-        return None if self.s1 is None else f"{models_dir}/{family}/{self.s1.teacher}/{self.s1.stage}.pt"
+        return None if self.s1 is None else paths.model_path(family, self.s1.teacher, self.s1.stage, models_dir)
 
-    def portfolio_path(self, family: str, portfolio_dir: str = "data/portfolio") -> str | None:
+    def portfolio_path(self, family: str, portfolio_dir: str = paths.PORTFOLIO_DIR) -> str | None:
         """The portfolio model table this configuration evaluates with (None without a portfolio)."""
-        return f"{portfolio_dir}/{family}.parquet" if isinstance(self.s2, PortfolioSpec) else None
+        return paths.portfolio_path(family, portfolio_dir) if isinstance(self.s2, PortfolioSpec) else None
 
     def with_mc(self, **overrides: Any) -> "Configuration":
         """The same configuration with some MC settings changed (benchmarks of hand-over variants)."""
