@@ -13,15 +13,16 @@ report: "workflow/report/workflow.rst"
 
 # typed --config overrides, the strict schema check, the run's config file
 include: "workflow/rules/config.smk"
-include: "workflow/rules/resources.smk"
+# the names every stage shares (wildcard values, file layout, rerun triggers), then the resources
 include: "workflow/rules/common.smk"
+include: "workflow/rules/resources.smk"
 include: "workflow/rules/instances.smk"
 include: "workflow/rules/bootstrap.smk"
 include: "workflow/rules/models.smk"
 include: "workflow/rules/dagger.smk"
 include: "workflow/rules/evaluate.smk"
-include: "workflow/rules/continual.smk"
-include: "workflow/rules/generalisation.smk"
+include: "workflow/rules/continual.smk"  # reuses the DAgger rules
+include: "workflow/rules/generalisation.smk"  # reuses train_base
 include: "workflow/rules/reports.smk"
 include: "workflow/rules/targets.smk"
 

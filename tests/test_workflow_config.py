@@ -10,6 +10,10 @@ import pandas as pd
 import pytest
 import yaml
 
+from dualmp.families import FAMILIES
+
+from conftest import ROOT
+
 
 def _copy_workflow(root, dest):
     shutil.copy(root / "Snakefile", dest / "Snakefile")
@@ -122,11 +126,16 @@ def test_lint_is_clean(wf):
     assert "Congratulations" in proc.stdout + proc.stderr
 
 
-def test_slurm_profile_dry_run_sizes_every_heavy_job(wf):
-    """The SLURM profile's settings (executor aside) with the dry-run executor: every
-    cluster job has memory, runtime and cpus (its threads); the small rules are local."""
+CONFIGS = sorted(p.name for p in (ROOT / "config").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_slurm_profile_dry_run_sizes_every_heavy_job(wf, name):
+    """The SLURM profile's settings (executor aside) with the dry-run executor, on every
+    config: every cluster job has memory, runtime and cpus (its threads); the small rules
+    are local; the profile's evaluate.shards yields to a config's evaluate.per_family."""
     pytest.importorskip("snakemake_executor_plugin_slurm")
-    proc = _snake(wf, "-n", "all", "--workflow-profile", "profiles/slurm", "--configfile", "config/test.yaml")
+    proc = _snake(wf, "-n", "all", "--workflow-profile", "profiles/slurm", "--configfile", f"config/{name}")
     jobs = re.findall(r"rule (\w+):\n(?:.*\n)*?\s*resources: ([^\n]*)", proc.stdout)
     local = {"demos", "gather_eval", "continual_probe", "table4", "tables", "family_figure", "all"}
     heavy = [(rule, res) for rule, res in jobs if rule not in local]
@@ -137,6 +146,11 @@ def test_slurm_profile_dry_run_sizes_every_heavy_job(wf):
         assert re.search(r"mem_mb=\d+", res) and re.search(r"runtime=\d+", res), (rule, res)
         assert "cpus_per_task=1" in res, (rule, res)  # the rule's threads
     assert "Group job instances" in proc.stdout  # the instance sets go to the cluster in groups
+    cfg = yaml.safe_load((wf / f"config/{name}").read_text())
+    if cfg.get("evaluate", {}).get("per_family"):
+        assert counts["evaluate_family"] == len(cfg.get("families", FAMILIES)) and "evaluate_shard" not in counts
+    else:  # the profile's 8 shards per (family, configuration)
+        assert counts["evaluate_shard"] == 8 * counts["gather_eval"]
 
 
 def test_profiles_parse(root):

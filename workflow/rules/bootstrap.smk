@@ -1,32 +1,24 @@
 # Stage 2: bootstrap demonstrations, the train set solved by each S2 teacher.
 
-BOOT_SHARDS = int(config["s2"]["bootstrap_shards"])
-
-
-wildcard_constraints:
-    teacher="|".join(TEACHERS),
-    shard=r"\d+",
-
 
 rule bootstrap_shard:
     input:
-        "data/instances/{family}/train.parquet",
+        paths.fill(paths.INSTANCES, split="train"),
     output:
-        results="data/bootstrap/{family}/{teacher}/results_{shard}.parquet",
-        trajectories="data/bootstrap/{family}/{teacher}/trajectories_{shard}.parquet",
+        results=paths.BOOT_RESULTS,
+        trajectories=paths.BOOT_TRAJECTORIES,
     params:
         planner=lambda w: TEACHERS[w.teacher],
         nshards=BOOT_SHARDS,
-        # rerun triggers: this teacher's settings and the timeout
-        solver_cfg=lambda w: canon(config["s2"][w.teacher]),
-        timeout=config["s2"]["timeout_s"],
         config=RUN_CONFIG,
-    threads: 1
+        # rerun triggers: the timeout, and the teacher's configuration as `solve` builds it
+        reads=reads("solve", resolved=True),
+        settings=lambda w: configuration_settings(TEACHERS[w.teacher]),
     resources:
         mem_mb=solve_mem(teacher_kind),
         runtime=solve_runtime(teacher_kind, "train", BOOT_SHARDS),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/bootstrap/{family}/{teacher}/shard_{shard}.log",
     benchmark:
@@ -38,16 +30,14 @@ rule bootstrap_shard:
 
 rule demos:
     input:
-        results=expand("data/bootstrap/{{family}}/{{teacher}}/results_{k}.parquet", k=range(BOOT_SHARDS)),
-        trajectories=expand("data/bootstrap/{{family}}/{{teacher}}/trajectories_{k}.parquet", k=range(BOOT_SHARDS)),
+        results=shards(paths.BOOT_RESULTS, BOOT_SHARDS),
+        trajectories=shards(paths.BOOT_TRAJECTORIES, BOOT_SHARDS),
     output:
-        "data/demos/{family}/{teacher}.parquet",
-    threads: 1
+        paths.DEMOS,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/demos/{family}/{teacher}.log",
     shell:
@@ -57,4 +47,4 @@ rule demos:
 
 rule demonstrations:
     input:
-        expand("data/demos/{family}/{teacher}.parquet", family=FAMILIES, teacher=TEACHERS),
+        expand(paths.DEMOS, family=FAMILIES, teacher=TEACHERS),

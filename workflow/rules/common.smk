@@ -1,26 +1,54 @@
-# Shared helpers: config-driven wildcards.  The steps read the run's merged
-# config from RUN_CONFIG (config.smk): `--config {params.config}` in each rule;
-# the config *values* a rule depends on are its other params (canon(...)), the
-# rerun triggers, so exactly the affected jobs rerun.
+# The names every stage file shares (included right after config.smk, so no
+# stage file depends on the order of the others): the config-driven wildcard
+# values, the file layout (dualmp/paths.py), and the rerun triggers.
+#
+# Every step reads the run's merged config (RUN_CONFIG, config.smk) through the
+# `dualmp` CLI, which hands the subcommand only the keys it declares
+# (dualmp/config_reads.py).  A rule's rerun trigger is that same selection
+# (`reads`), so a changed value reruns exactly the jobs whose command reads it.
 import json
 import re
 from pathlib import Path
 from types import SimpleNamespace
 
+from dualmp import paths
+from dualmp.config_reads import REGISTRY as REGISTRY_KEYS, select
 from dualmp.configurations import S2_PLANNERS, ConfigurationError, cold_partner, registry
+from dualmp.generalise import GENERALIST, arms as _gen_arms, settings as _gen_settings
+
+DUALMP_ENV = "../envs/dualmp.yaml"  # every rule's software (`snakemake --sdm conda`), relative to this directory
 
 FAMILIES = list(config["families"])
 SPLITS = ["train", "eval", "probe"]
 TEACHERS = dict(S2_PLANNERS)  # teacher wildcard -> the S2 planner that teaches (bootstrap, DAgger)
 try:  # the configuration registry, resolved and checked at DAG build
     REGISTRY = registry(config)
+    GEN = _gen_settings(config)  # the generalisation matrix (generalisation.smk)
+    _gen_arms(config, "mpc")  # its arms resolve (the named configurations exist, the dual one has an S2 partner)
 except ConfigurationError as exc:
     raise ValueError(f"dualmp: {exc}") from None
+PLANNERS = list(REGISTRY)  # every configuration is evaluated, in the registry's order (the tables' rows)
+BOOT_SHARDS = int(config["s2"]["bootstrap_shards"])
+EVAL_SHARDS = int(config["evaluate"]["shards"])
+EVAL_PER_FAMILY = bool(config["evaluate"].get("per_family", False))
+DAGGER_ROUNDS = int(config["s1"].get("dagger", {}).get("rounds", 0))
+CL_BLOCKS = int(config["continual"]["blocks"])
+CL_STAGES = ["Base"] + [f"B{k}" for k in range(CL_BLOCKS)]
+GEN_FAMILIES = GEN["families"]
+GEN_SOURCES = GEN_FAMILIES + [GENERALIST]
 
 
 wildcard_constraints:
     family="|".join(FAMILIES),
     split="|".join(SPLITS),
+    teacher="|".join(TEACHERS),
+    planner="|".join(re.escape(p) for p in PLANNERS),
+    source="|".join(GEN_SOURCES),
+    shard=r"\d+",
+    round=r"[1-9]\d*",
+    block=r"\d+",
+    stage=r"Base|B\d+",
+    qidx=r"\d+",
 
 
 def canon(obj):
@@ -28,10 +56,43 @@ def canon(obj):
     return json.dumps(obj, sort_keys=True, separators=(",", ":"))
 
 
+def reads(command, resolved=False, **args):
+    """Rerun trigger of a job running `dualmp <command>`: what that command reads of
+    the config (dualmp/config_reads.py), its {name} keys filled from the job's
+    wildcards and from `args`, the options its shell command gives.  resolved:
+    without the keys the registry resolves its configurations from; the job's
+    trigger then holds the resolved settings of the configurations it builds
+    (configuration_settings), so a change to one configuration reruns its jobs only."""
+    without = REGISTRY_KEYS if resolved else ()
+    return lambda w: canon(select(config, command, {**dict(w.items()), **args}, without))
+
+
+def configuration_settings(name):
+    """What `dualmp solve --planner name` builds: the registry entry's resolved settings,
+    or, for a single system the registry lacks, everything `solve` reads."""
+    return REGISTRY[name].canonical() if name in REGISTRY else canon(select(config, "solve"))
+
+
 def model_path(family, teacher, round_):
     """The S1 checkpoint after DAgger round `round_` (0: the bootstrap base model)."""
-    stage = "base" if round_ == 0 else f"dagger{round_}"
-    return f"data/models/{family}/{teacher}/{stage}.pt"
+    return paths.model_path(family, teacher, paths.stage(round_))
+
+
+def cl_model(family, teacher, stage):
+    """The checkpoint of a continual-learning stage (Base: the bootstrap model)."""
+    if stage == "Base":
+        return model_path(family, teacher, 0)
+    return paths.fill(paths.CL_MODEL, family=family, teacher=teacher, block=int(stage[1:]))
+
+
+def cl_previous(w):
+    """The model continual block `w.block` starts from: the previous block's, or the bootstrap model."""
+    return cl_model(w.family, w.teacher, "Base" if int(w.block) == 0 else f"B{int(w.block) - 1}")
+
+
+def shards(template, n):
+    """`template`'s files of shards 0 .. n-1, its other wildcards kept."""
+    return expand(template, shard=range(n), allow_missing=True)
 
 
 def s1_model(w):
@@ -56,31 +117,24 @@ def family_portfolio(w):
     return sorted({m for p in REGISTRY for m in portfolio_table(SimpleNamespace(family=w.family, planner=p))})
 
 
-# Helpers of the stage files (kept here: `snakemake --lint` wants rules and
-# functions in separate files).
-def _dagger_cfg():
-    """The relabel and fine-tuning settings (not `rounds`: adding a round must not redo the earlier ones)."""
-    return canon({k: v for k, v in config["s1"].get("dagger", {}).items() if k != "rounds"})
+def results_dir(w, input):
+    """The directory of the input result files ({dir}/{family}/{planner}.parquet): `--results-dir`."""
+    return str(Path(input.results[0]).parents[1])
 
 
-def _cl_cfg():
-    return canon(config["continual"])
-
-
-def cl_model(family, teacher, stage):
-    """The checkpoint of a continual-learning stage (Base: the bootstrap model)."""
-    if stage == "Base":
-        return f"data/models/{family}/{teacher}/base.pt"
-    return f"data/continual/{family}/{teacher}/block{int(stage[1:])}.pt"
+def eval_first(wildcards) -> str:
+    """`--first N` for a configuration evaluated on the first N eval instances (a study)."""
+    n = REGISTRY[wildcards.planner].eval_count
+    return f"--first {n}" if n is not None else ""
 
 
 def family_files(fam):
     """Everything one family needs up to its results (the family_{fam} targets)."""
     return [
-        *expand("data/instances/{family}/{split}.parquet", family=[fam], split=SPLITS),
-        *expand("data/demos/{family}/{teacher}.parquet", family=[fam], teacher=TEACHERS),
-        *expand("data/models/{family}/{teacher}/base.pt", family=[fam], teacher=TEACHERS),
-        *expand("data/results/{family}/{planner}.parquet", family=[fam], planner=PLANNERS),
+        *expand(paths.INSTANCES, family=[fam], split=SPLITS),
+        *expand(paths.DEMOS, family=[fam], teacher=TEACHERS),
+        *expand(paths.MODEL, family=[fam], teacher=TEACHERS, stage=["base"]),
+        *expand(paths.RESULTS, family=[fam], planner=PLANNERS),
     ]
 
 
@@ -92,33 +146,13 @@ def index_note(index):
     return f"eval index {index} was configured, but this run has {n} eval instances: index {index} mod {n} = {index % n} is shown"
 
 
-# The generalisation matrix (issue 13, generalisation.smk): its families, its S1 sources
-# (each family's base model and the generalist) and its instance count.
-from dualmp.generalise import GENERALIST, arms as _gen_arms, settings as _gen_settings
-
-try:
-    GEN = _gen_settings(config)
-    _gen_arms(config, "mpc")  # the arms resolve (the named configurations exist, the dual one has an S2 partner)
-except ConfigurationError as exc:
-    raise ValueError(f"dualmp: {exc}") from None
-GEN_FAMILIES = GEN["families"]
-GEN_SOURCES = GEN_FAMILIES + [GENERALIST]
-
-
 def gen_model(w):
-    """The S1 of a matrix row: a family's base model, or the generalist."""
+    """The S1 of a generalisation matrix row: a family's base model, or the generalist."""
     if w.source == GENERALIST:
-        return f"data/generalisation/models/{w.teacher}/base.pt"
+        return paths.fill(paths.GEN_MODEL, teacher=w.teacher)
     return model_path(w.source, w.teacher, 0)
 
 
-def gen_settings(w):
-    """Rerun trigger of a matrix row: its instance count, families and every arm's resolved settings."""
-    return canon({"eval_count": GEN["eval_count"], "families": GEN_FAMILIES,
-                  "arms": {a: c.settings() for a, c in _gen_arms(config, w.teacher).items()}})
-
-
-def eval_first(wildcards) -> str:
-    """`--first N` for a configuration evaluated on the first N eval instances (a study)."""
-    n = REGISTRY[wildcards.planner].eval_count
-    return f"--first {n}" if n is not None else ""
+def gen_arms(w):
+    """Rerun trigger of a matrix row besides reads("generalise"): every arm's resolved settings."""
+    return canon({a: c.settings() for a, c in _gen_arms(config, w.teacher).items()})

@@ -4,7 +4,8 @@
 #  2. the merged config is checked strictly against the schema, so a misspelt
 #     key anywhere fails here, at DAG build, naming the key and the closest
 #     valid spelling;
-#  3. it is written once as JSON under logs/config/, named by its content, and
+#  3. evaluate.per_family sets evaluate.shards to 1 (one job per family);
+#  4. it is written once as JSON under logs/config/, named by its content, and
 #     every step reads that file (RUN_CONFIG), so what a step sees is exactly
 #     what this run merged, overrides included.
 import hashlib
@@ -72,6 +73,10 @@ config.update(_ordered)
 _problems = problems(config)  # dualmp.config: the schema the package ships (workflow/schemas/, linked)
 if _problems:
     raise ValueError("dualmp: the config is invalid:\n  " + "\n  ".join(_problems))
+# evaluate.per_family's one job per family is one shard: it wins over evaluate.shards
+# (the SLURM profile's `evaluate={shards: 8}` meeting config/test.yaml's per_family)
+if config["evaluate"].get("per_family"):
+    config["evaluate"]["shards"] = 1
 
 
 class RunConfig:
@@ -80,9 +85,9 @@ class RunConfig:
     A params value, so the shell command names it (and `snakemake --lint` sees
     no outside variable), but not a rerun trigger: Snakemake records only plain
     values (str, numbers, containers) as params, and this object is none of
-    them.  The path changes with any config value; the values each rule
-    depends on are its other params (canon(...)), so a change reruns exactly
-    the jobs that use it.
+    them.  The path changes with any config value; what each step reads of it
+    is its `reads` param (common.smk), so a change reruns exactly the jobs
+    that read it.
     """
 
     def __init__(self, cfg):

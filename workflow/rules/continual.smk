@@ -3,118 +3,92 @@
 # blocks. After block k, S1 (starting from the bootstrap model) is fine-tuned,
 # warm-started from block k-1's weights, on the bootstrap demonstrations plus
 # every block's DAgger relabels so far; each stage is then run on the frozen
-# probe set.
-
-CL_BLOCKS = int(config["continual"]["blocks"])
-CL_STAGES = ["Base"] + [f"B{k}" for k in range(CL_BLOCKS)]
+# probe set.  Relabelling and fine-tuning are the DAgger rules (dagger.smk)
+# with the `continual` section and a block of the eval split.
 
 
-wildcard_constraints:
-    block=r"\d+",
-    stage="Base|B\d+",
-
-
-rule continual_relabel:
+use rule dagger_relabel as continual_relabel with:
     input:
-        model=lambda w: cl_model(w.family, w.teacher, "Base" if int(w.block) == 0 else f"B{int(w.block) - 1}"),
-        instances="data/instances/{family}/eval.parquet",
+        model=cl_previous,
+        instances=paths.fill(paths.INSTANCES, split="eval"),
     output:
-        rows="data/continual/{family}/{teacher}/relabels_block{block}.parquet",
-        summary="data/continual/{family}/{teacher}/relabels_block{block}_summary.parquet",
+        rows=paths.CL_RELABELS,
+        summary=paths.CL_SUMMARY,
     params:
-        cl_cfg=_cl_cfg(),  # rerun triggers
-        solver_cfg=lambda w: canon(config["s2"][w.teacher]),
-        s1_cfg=canon(config["s1"].get("planner", {})),
-        timeout=config["s2"]["timeout_s"],
+        section="continual",  # the relabel settings, and the blocks and their seed
+        block=lambda w: f"--block {w.block}",
         config=RUN_CONFIG,
-    threads: 1
+        reads=reads("dagger", section="continual"),  # rerun trigger
     resources:
         mem_mb=solve_mem(teacher_kind),
         runtime=relabel_runtime(math.ceil(_count("eval") / CL_BLOCKS)),
-    conda:
-        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/relabel_block{block}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/relabel_block{block}.tsv"
-    shell:
-        "dualmp dagger --model {input.model} --teacher {wildcards.teacher} --instances {input.instances} "
-        "--section continual --block {wildcards.block} --config {params.config} --threads {threads} "
-        "--out {output.rows} --summary {output.summary} > {log} 2>&1"
 
 
-rule continual_train:
+use rule dagger_train as continual_train with:
     input:
-        init=lambda w: cl_model(w.family, w.teacher, "Base" if int(w.block) == 0 else f"B{int(w.block) - 1}"),
-        demos="data/demos/{family}/{teacher}.parquet",
-        train="data/instances/{family}/train.parquet",
-        eval="data/instances/{family}/eval.parquet",
-        relabels=lambda w: [f"data/continual/{w.family}/{w.teacher}/relabels_block{k}.parquet"
-                            for k in range(int(w.block) + 1)],
+        init=cl_previous,
+        demos=paths.DEMOS,
+        instances=expand(paths.INSTANCES, split=["train", "eval"], allow_missing=True),
+        dagger=lambda w: [paths.fill(paths.CL_RELABELS, family=w.family, teacher=w.teacher, block=k)
+                          for k in range(int(w.block) + 1)],
     output:
-        model="data/continual/{family}/{teacher}/block{block}.pt",
-        log_csv="data/continual/{family}/{teacher}/block{block}_training.csv",
+        model=paths.CL_MODEL,
+        log_csv=paths.CL_TRAINING_LOG,
     params:
-        train_cfg=canon(config["s1"]["train"]),  # rerun triggers
-        cl_cfg=_cl_cfg(),
+        section="continual",
         config=RUN_CONFIG,
-    threads: 1
+        reads=reads("train", init=True, section="continual"),  # rerun trigger
     resources:
         mem_mb=MEM_TRAIN,
         # bootstrap rows (train split) plus the relabels of the eval blocks so far
         runtime=train_runtime(config["continual"].get("epochs", 12), _count("train") + _count("eval")),
-    conda:
-        "../envs/dualmp.yaml"
     log:
         "logs/continual/{family}/{teacher}/train_block{block}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/train_block{block}.tsv"
-    shell:
-        "dualmp train --demos {input.demos} --instances {input.train} {input.eval} --config {params.config} "
-        "--threads {threads} "
-        "--init {input.init} --dagger {input.relabels} --section continual "
-        "--out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
 
 
 rule continual_probe_stage:
     input:
         model=lambda w: cl_model(w.family, w.teacher, w.stage),
-        instances="data/instances/{family}/probe.parquet",
+        instances=paths.fill(paths.INSTANCES, split="probe"),
     output:
-        results="data/continual/{family}/{teacher}/probe_{stage}.parquet",
+        results=paths.CL_PROBE_STAGE,
     params:
-        s1_cfg=canon(config["s1"].get("planner", {})),  # rerun triggers
-        timeout=config["s2"]["timeout_s"],  # the per-instance limit of the NN runs
         config=RUN_CONFIG,
-    threads: 1
+        # rerun triggers: the timeout (the per-instance limit of the NN runs), and NN as
+        # `solve` builds it
+        reads=reads("solve", resolved=True),
+        settings=configuration_settings("NN"),
     resources:
         mem_mb=MEM_SOLVE,
         runtime=solve_runtime("NN", "probe", 1),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/continual/{family}/{teacher}/probe_{stage}.log",
     benchmark:
         "benchmarks/continual/{family}/{teacher}/probe_{stage}.tsv"
     shell:
         "dualmp solve --instances {input.instances} --planner NN --model {input.model} --config {params.config} "
-        "--threads {threads} "
-        "--out {output.results} > {log} 2>&1"
+        "--threads {threads} --out {output.results} > {log} 2>&1"
 
 
 rule continual_probe:
     input:
-        expand("data/continual/{{family}}/{{teacher}}/probe_{stage}.parquet", stage=CL_STAGES),
+        expand(paths.CL_PROBE_STAGE, stage=CL_STAGES, allow_missing=True),
     output:
-        "data/continual/{family}/{teacher}/probe.parquet",
+        paths.CL_PROBE,
     params:
         stages=lambda w, input: " ".join(f"{s}={p}" for s, p in zip(CL_STAGES, input)),
-    threads: 1
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/continual/{family}/{teacher}/probe.log",
     shell:
@@ -124,7 +98,7 @@ rule continual_probe:
 
 rule table4:
     input:
-        expand("data/continual/{family}/{teacher}/probe.parquet", family=FAMILIES, teacher=TEACHERS),
+        expand(paths.CL_PROBE, family=FAMILIES, teacher=TEACHERS),
     output:
         expand("reports/tables/table4.{ext}", ext=["md", "csv", "tex"]),
         "reports/tables/table4_teachers.csv",
@@ -137,12 +111,10 @@ rule table4:
         expand("reports/figures/continual_{what}.pdf", what=["success", "quality"]),
     params:
         blocks=CL_BLOCKS,
-    threads: 1
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/table4.log",
     shell:

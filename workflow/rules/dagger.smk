@@ -2,74 +2,70 @@
 # rolls out the model of round r-1 (round 0: base.pt), relabels the rejected
 # rollouts with the teacher, and fine-tunes on the bootstrap demonstrations
 # plus every round's relabels. s1.dagger.rounds = 0 keeps the paper's
-# bootstrap-only S1.
-
-DAGGER_ROUNDS = int(config["s1"].get("dagger", {}).get("rounds", 0))
-
-
-wildcard_constraints:
-    round=r"[1-9]\d*",
+# bootstrap-only S1.  Continual learning (continual.smk) reuses both rules on
+# the eval blocks.
 
 
 rule dagger_relabel:
     input:
         model=lambda w: model_path(w.family, w.teacher, int(w.round) - 1),
-        instances="data/instances/{family}/train.parquet",
+        instances=paths.fill(paths.INSTANCES, split="train"),
     output:
-        rows="data/dagger/{family}/{teacher}/round{round}.parquet",
-        summary="data/dagger/{family}/{teacher}/round{round}_summary.parquet",
+        rows=paths.DAGGER_ROWS,
+        summary=paths.DAGGER_SUMMARY,
     params:
-        # rerun triggers: the relabel settings, the teacher's, the S1 run-time options
-        dagger_cfg=_dagger_cfg(),
-        solver_cfg=lambda w: canon(config["s2"][w.teacher]),
-        s1_cfg=canon(config["s1"].get("planner", {})),
-        timeout=config["s2"]["timeout_s"],
+        section="s1.dagger",  # the config section of the relabel settings
+        block="",
         config=RUN_CONFIG,
-    threads: 1
+        # rerun trigger: the relabel settings (not `rounds`: adding a round must not
+        # redo the earlier ones), the teacher's, the S1 rollout options, the timeout
+        reads=reads("dagger", section="s1.dagger"),
     resources:
         mem_mb=solve_mem(teacher_kind),
         runtime=relabel_runtime(_count("train")),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/dagger/{family}/{teacher}/round{round}.log",
     benchmark:
         "benchmarks/dagger/{family}/{teacher}/round{round}.tsv"
     shell:
         "dualmp dagger --model {input.model} --teacher {wildcards.teacher} --instances {input.instances} "
-        "--config {params.config} --threads {threads} --out {output.rows} --summary {output.summary} > {log} 2>&1"
+        "--section {params.section} {params.block} --config {params.config} --threads {threads} "
+        "--out {output.rows} --summary {output.summary} > {log} 2>&1"
 
 
 rule dagger_train:
     input:
         init=lambda w: model_path(w.family, w.teacher, int(w.round) - 1),
-        demos="data/demos/{family}/{teacher}.parquet",
-        instances="data/instances/{family}/train.parquet",
-        dagger=lambda w: [f"data/dagger/{w.family}/{w.teacher}/round{k}.parquet" for k in range(1, int(w.round) + 1)],
+        demos=paths.DEMOS,
+        instances=paths.fill(paths.INSTANCES, split="train"),
+        dagger=lambda w: [paths.fill(paths.DAGGER_ROWS, family=w.family, teacher=w.teacher, round=k)
+                          for k in range(1, int(w.round) + 1)],
     output:
-        model="data/models/{family}/{teacher}/dagger{round}.pt",
-        log_csv="data/models/{family}/{teacher}/dagger{round}_training.csv",
+        model=paths.fill(paths.MODEL, stage="dagger{round}"),
+        log_csv=paths.fill(paths.TRAINING_LOG, stage="dagger{round}"),
     params:
-        train_cfg=canon(config["s1"]["train"]),  # rerun triggers
-        dagger_cfg=_dagger_cfg(),
+        section="s1.dagger",  # the config section of the epochs, lr and replay share
         config=RUN_CONFIG,
-    threads: 1
+        reads=reads("train", init=True, section="s1.dagger"),  # rerun trigger
     resources:
         mem_mb=MEM_TRAIN,
         # bootstrap rows plus every round's relabels: up to (1 + rounds) x the train set
         runtime=train_runtime(config["s1"].get("dagger", {}).get("epochs", 12), (1 + DAGGER_ROUNDS) * _count("train")),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/models/{family}/{teacher}/dagger{round}.log",
     benchmark:
         "benchmarks/models/{family}/{teacher}/dagger{round}.tsv"
     shell:
         "dualmp train --demos {input.demos} --instances {input.instances} --config {params.config} "
-        "--threads {threads} --init {input.init} --dagger {input.dagger} --out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
+        "--threads {threads} --init {input.init} --dagger {input.dagger} --section {params.section} "
+        "--out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
 
 
 rule s1_models:
     input:
-        expand("data/models/{family}/{teacher}/{stage}.pt", family=FAMILIES, teacher=TEACHERS,
-               stage=["base"] + [f"dagger{k}" for k in range(1, DAGGER_ROUNDS + 1)]),
+        expand(paths.MODEL, family=FAMILIES, teacher=TEACHERS,
+               stage=[paths.stage(k) for k in range(DAGGER_ROUNDS + 1)]),

@@ -3,35 +3,23 @@
 # job per family that solves every configuration in turn (the tiny config: a
 # process start per configuration costs more than its solves).
 
-PLANNERS = list(REGISTRY)
-EVAL_SHARDS = int(config["evaluate"]["shards"])
-EVAL_PER_FAMILY = bool(config["evaluate"].get("per_family", False))
-if EVAL_PER_FAMILY and EVAL_SHARDS != 1:
-    raise ValueError(f"dualmp: evaluate.per_family runs one job per family: it needs evaluate.shards: 1, "
-                     f"got {EVAL_SHARDS}")
-
-
-wildcard_constraints:
-    planner="|".join(re.escape(p) for p in PLANNERS),
-
 
 rule portfolio_model:
     # the portfolio MC's model of each S2 by difficulty: the train split's bootstrap
     # results of both teachers (no eval data), docs/dual.md
     input:
-        instances="data/instances/{family}/train.parquet",
-        cbf=expand("data/bootstrap/{{family}}/cbf/results_{k}.parquet", k=range(BOOT_SHARDS)),
-        mpc=expand("data/bootstrap/{{family}}/mpc/results_{k}.parquet", k=range(BOOT_SHARDS)),
+        instances=paths.fill(paths.INSTANCES, split="train"),
+        cbf=shards(paths.fill(paths.BOOT_RESULTS, teacher="cbf"), BOOT_SHARDS),
+        mpc=shards(paths.fill(paths.BOOT_RESULTS, teacher="mpc"), BOOT_SHARDS),
     output:
-        "data/portfolio/{family}.parquet",
+        paths.PORTFOLIO,
     params:
         config=RUN_CONFIG,
-    threads: 1
+        reads=reads("portfolio"),  # rerun trigger
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/portfolio/{family}.log",
     shell:
@@ -43,34 +31,36 @@ if EVAL_PER_FAMILY:
 
     rule evaluate_family:
         input:
-            instances="data/instances/{family}/eval.parquet",
+            instances=paths.fill(paths.INSTANCES, split="eval"),
             models=family_models,
             portfolio=family_portfolio,
         output:
-            results=expand("data/results/{{family}}/{planner}.parquet", planner=PLANNERS),
-            trajectories=expand("data/trajectories/{{family}}/{planner}.parquet", planner=PLANNERS),
+            results=expand(paths.RESULTS, planner=PLANNERS, allow_missing=True),
+            trajectories=expand(paths.TRAJECTORIES, planner=PLANNERS, allow_missing=True),
         params:
             planners=" ".join(PLANNERS),
+            # the CLI fills {teacher}, {stage} and {planner} per configuration
+            model=lambda w: paths.fill(paths.MODEL, family=w.family),
             portfolio=lambda w, input: f"--portfolio {input.portfolio[0]}" if input.portfolio else "",
-            # rerun triggers: every configuration's resolved settings and eval_count, the timeout
-            settings=canon({p: [REGISTRY[p].settings(), REGISTRY[p].eval_count] for p in PLANNERS}),
-            timeout=config["s2"]["timeout_s"],
+            out=lambda w: paths.fill(paths.RESULTS, family=w.family),
+            trajectories=lambda w: paths.fill(paths.TRAJECTORIES, family=w.family),
             config=RUN_CONFIG,
-        threads: 1
+            # rerun triggers: the timeout, every configuration's resolved settings and eval_count
+            reads=reads("solve", resolved=True),
+            settings=canon({p: [REGISTRY[p].settings(), REGISTRY[p].eval_count] for p in PLANNERS}),
         resources:
             mem_mb=solve_mem(family_kind),
             runtime=family_solve_runtime("eval"),
         conda:
-            "../envs/dualmp.yaml"
+            DUALMP_ENV
         log:
             "logs/eval/{family}/all.log",
         benchmark:
             "benchmarks/eval/{family}/all.tsv"
         shell:
-            "dualmp solve --instances {input.instances} --planner {params.planners} "
-            "--model data/models/{wildcards.family}/{{teacher}}/{{stage}}.pt {params.portfolio} --eval-counts "
-            "--config {params.config} --threads {threads} --out data/results/{wildcards.family}/{{planner}}.parquet "
-            "--trajectories data/trajectories/{wildcards.family}/{{planner}}.parquet > {log} 2>&1"
+            "dualmp solve --instances {input.instances} --planner {params.planners} --model {params.model:q} "
+            "{params.portfolio} --eval-counts --config {params.config} --threads {threads} "
+            "--out {params.out:q} --trajectories {params.trajectories:q} > {log} 2>&1"
 
 else:
 
@@ -79,28 +69,27 @@ else:
 
     rule evaluate_shard:
         input:
-            instances="data/instances/{family}/eval.parquet",
+            instances=paths.fill(paths.INSTANCES, split="eval"),
             model=s1_model,
             portfolio=portfolio_table,
         output:
-            results="data/eval/{family}/{planner}/results_{shard}.parquet",
-            trajectories="data/eval/{family}/{planner}/trajectories_{shard}.parquet",
+            results=paths.EVAL_RESULTS,
+            trajectories=paths.EVAL_TRAJECTORIES,
         params:
             model=lambda w, input: f"--model {input.model[0]}" if input.model else "",
             portfolio=lambda w, input: f"--portfolio {input.portfolio[0]}" if input.portfolio else "",
             nshards=EVAL_SHARDS,
             first=eval_first,  # a study's eval_count: the first N eval instances only
-            # rerun triggers: this configuration's resolved settings (its registry entry
-            # over the config's defaults) and the timeout
-            settings=lambda w: REGISTRY[w.planner].canonical(),
-            timeout=config["s2"]["timeout_s"],
             config=RUN_CONFIG,
-        threads: 1
+            # rerun triggers: the timeout, and this configuration's resolved settings
+            # (its registry entry over the config's defaults)
+            reads=reads("solve", resolved=True),
+            settings=lambda w: configuration_settings(w.planner),
         resources:
             mem_mb=solve_mem(planner_kind),
             runtime=solve_runtime(planner_kind, "eval", EVAL_SHARDS),
         conda:
-            "../envs/dualmp.yaml"
+            DUALMP_ENV
         log:
             "logs/eval/{family}/{planner}/shard_{shard}.log",
         benchmark:
@@ -110,23 +99,20 @@ else:
             "--shard {wildcards.shard}/{params.nshards} {params.first} --config {params.config} --threads {threads} "
             "--out {output.results} --trajectories {output.trajectories} > {log} 2>&1"
 
-
     rule gather_eval:
         input:
-            instances="data/instances/{family}/eval.parquet",
-            results=expand("data/eval/{{family}}/{{planner}}/results_{k}.parquet", k=range(EVAL_SHARDS)),
-            trajectories=expand("data/eval/{{family}}/{{planner}}/trajectories_{k}.parquet", k=range(EVAL_SHARDS)),
+            instances=paths.fill(paths.INSTANCES, split="eval"),
+            results=shards(paths.EVAL_RESULTS, EVAL_SHARDS),
+            trajectories=shards(paths.EVAL_TRAJECTORIES, EVAL_SHARDS),
         output:
-            results="data/results/{family}/{planner}.parquet",
-            trajectories="data/trajectories/{family}/{planner}.parquet",
+            results=paths.RESULTS,
+            trajectories=paths.TRAJECTORIES,
         params:
             first=eval_first,
-        threads: 1
         resources:
-            mem_mb=MEM_SMALL,
-            runtime=MIN_RUNTIME,
+            **SMALL_JOB,
         conda:
-            "../envs/dualmp.yaml"
+            DUALMP_ENV
         log:
             "logs/gather/{family}/{planner}.log",
         shell:
@@ -136,4 +122,4 @@ else:
 
 rule results:
     input:
-        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+        expand(paths.RESULTS, family=FAMILIES, planner=PLANNERS),

@@ -5,52 +5,39 @@
 # dualmp/generalise.py); the table and heat map (docs/results.md).
 
 
-wildcard_constraints:
-    source="|".join(GEN_SOURCES),
-
-
-rule train_generalist:
+# the base-model training (models.smk) on every matrix family's demonstrations
+use rule train_base as train_generalist with:
     input:
-        demos=expand("data/demos/{family}/{{teacher}}.parquet", family=GEN_FAMILIES),
-        instances=expand("data/instances/{family}/train.parquet", family=GEN_FAMILIES),
+        demos=expand(paths.DEMOS, family=GEN_FAMILIES, allow_missing=True),
+        instances=expand(paths.INSTANCES, family=GEN_FAMILIES, split="train", allow_missing=True),
     output:
-        model="data/generalisation/models/{teacher}/base.pt",
-        log_csv="data/generalisation/models/{teacher}/base_training.csv",
-    params:
-        train_cfg=canon(config["s1"]["train"]),  # rerun triggers
-        families=GEN_FAMILIES,
-        config=RUN_CONFIG,
-    threads: 1
+        model=paths.GEN_MODEL,
+        log_csv=paths.GEN_TRAINING_LOG,
     resources:
         mem_mb=MEM_TRAIN,
         runtime=generalist_runtime(config["s1"]["train"].get("epochs", 35), GEN_FAMILIES),
-    conda:
-        "../envs/dualmp.yaml"
     log:
         "logs/generalisation/train_{teacher}.log",
     benchmark:
         "benchmarks/generalisation/train_{teacher}.tsv"
-    shell:
-        "dualmp train --demos {input.demos} --instances {input.instances} --config {params.config} "
-        "--threads {threads} --out {output.model} --log-csv {output.log_csv} > {log} 2>&1"
 
 
 rule generalise:
     input:
         model=gen_model,
-        instances=expand("data/instances/{family}/eval.parquet", family=GEN_FAMILIES),
+        instances=expand(paths.INSTANCES, family=GEN_FAMILIES, split="eval"),
     output:
-        "data/generalisation/{teacher}/{source}.parquet",
+        paths.GEN_ROWS,
     params:
-        settings=gen_settings,  # rerun triggers: the arms' resolved settings, the count, the timeout
-        timeout=config["s2"]["timeout_s"],
         config=RUN_CONFIG,
-    threads: 1
+        # rerun triggers: the matrix's settings, the timeout, and every arm's resolved settings
+        reads=reads("generalise", resolved=True),
+        settings=gen_arms,
     resources:
         mem_mb=solve_mem("DMP"),
         runtime=generalise_runtime(GEN_FAMILIES, int(GEN["eval_count"])),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/generalisation/{teacher}/{source}.log",
     benchmark:
@@ -62,7 +49,7 @@ rule generalise:
 
 rule generalisation:
     input:
-        expand("data/generalisation/{teacher}/{source}.parquet", teacher=TEACHERS, source=GEN_SOURCES),
+        expand(paths.GEN_ROWS, teacher=TEACHERS, source=GEN_SOURCES),
     output:
         "reports/tables/generalisation.md",
         "reports/tables/generalisation.csv",
@@ -72,13 +59,11 @@ rule generalisation:
         "reports/figures/generalisation.pdf",
     params:
         config=RUN_CONFIG,
-        settings=canon(GEN),  # rerun trigger
-    threads: 1
+        reads=reads("generalisation"),  # rerun trigger
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/generalisation.log",
     shell:

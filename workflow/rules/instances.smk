@@ -3,19 +3,15 @@
 
 rule instance_set:
     output:
-        "data/instances/{family}/{split}.parquet",
+        paths.INSTANCES,
     params:
-        # rerun triggers: exactly the config values this file depends on
-        family_cfg=lambda w: canon(config["family_params"][w.family]),
-        split_cfg=lambda w: canon(config["splits"][w.split]),
-        shared_cfg=canon({k: config[k] for k in ("robot", "drift", "max_draws")}),
         config=RUN_CONFIG,  # the file the CLI reads (not a rerun trigger, config.smk)
-    threads: 1
+        reads=reads("instances"),  # rerun trigger: this family's parameters, this split's count and seed
     resources:
         mem_mb=MEM_SMALL,
         runtime=lambda w, attempt: runtime_min(STARTUP_S + _count(w.split) * INSTANCE_S * _factor(w.family), attempt),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/instances/{family}/{split}.log",
     benchmark:
@@ -27,5 +23,4 @@ rule instance_set:
 
 rule instances:
     input:
-        expand("data/instances/{family}/{split}.parquet", family=FAMILIES, split=SPLITS),
-
+        expand(paths.INSTANCES, family=FAMILIES, split=SPLITS),

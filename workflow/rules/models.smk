@@ -3,20 +3,19 @@
 
 rule train_base:
     input:
-        demos="data/demos/{family}/{teacher}.parquet",
-        instances="data/instances/{family}/train.parquet",
+        demos=paths.DEMOS,
+        instances=paths.fill(paths.INSTANCES, split="train"),
     output:
-        model="data/models/{family}/{teacher}/base.pt",
-        log_csv="data/models/{family}/{teacher}/base_training.csv",
+        model=paths.fill(paths.MODEL, stage="base"),
+        log_csv=paths.fill(paths.TRAINING_LOG, stage="base"),
     params:
-        train_cfg=canon(config["s1"]["train"]),  # rerun trigger
         config=RUN_CONFIG,
-    threads: 1
+        reads=reads("train"),  # rerun trigger
     resources:
         mem_mb=MEM_TRAIN,
         runtime=train_runtime(config["s1"]["train"].get("epochs", 35), _count("train")),
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/models/{family}/{teacher}/base.log",
     benchmark:
@@ -28,4 +27,4 @@ rule train_base:
 
 rule base_models:
     input:
-        expand("data/models/{family}/{teacher}/base.pt", family=FAMILIES, teacher=TEACHERS),
+        expand(paths.MODEL, family=FAMILIES, teacher=TEACHERS, stage=["base"]),

@@ -4,7 +4,6 @@
 # as HTML renderings of their Markdown (rules html_*).
 
 FIGURES = config.get("figures", {})
-N_EVAL = int(config["splits"]["eval"]["count"])
 FAMILY_INDEX = int(FIGURES.get("family_instance", 0))
 # the family figures: MPC beside DMP-MPC (paper appendix), or what this run evaluates
 FAMILY_PLANNERS = [p for p in ("MPC", "DMP-MPC") if p in PLANNERS] or PLANNERS[:2]
@@ -15,15 +14,11 @@ QUALITY_PAIRS = [(f, int(i)) for f, i in FIGURES.get("quality_visuals", [["BT", 
 CL_TEACHER = list(TEACHERS)[0]
 
 
-wildcard_constraints:
-    qidx=r"\d+",
-
-
 rule family_figure:
     input:
-        instances="data/instances/{family}/eval.parquet",
-        results=expand("data/results/{{family}}/{planner}.parquet", planner=FAMILY_PLANNERS),
-        trajectories=expand("data/trajectories/{{family}}/{planner}.parquet", planner=FAMILY_PLANNERS),
+        instances=paths.fill(paths.INSTANCES, split="eval"),
+        results=expand(paths.RESULTS, planner=FAMILY_PLANNERS, allow_missing=True),
+        trajectories=expand(paths.TRAJECTORIES, planner=FAMILY_PLANNERS, allow_missing=True),
     output:
         png=report("reports/figures/families/{family}.png", caption="../report/family.rst",
                    category="4 Per-family pictures", labels={"family": "{family}", "figure": "MPC and DMP-MPC"}),
@@ -32,24 +27,23 @@ rule family_figure:
         index=FAMILY_INDEX,
         note=index_note(FAMILY_INDEX),
         planners=" ".join(FAMILY_PLANNERS),
-    threads: 1
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/figures/families/{family}.log",
     shell:
-        "dualmp family-figure --instances {input.instances} --index {params.index} --results-dir data/results "
+        "dualmp family-figure --instances {input.instances} --index {params.index} --results-dir {params.results_dir} "
         "--planners {params.planners} --out {output.png} > {log} 2>&1"
 
 
 rule families_figure:
     input:
-        instances=expand("data/instances/{family}/eval.parquet", family=FAMILIES),
-        results=expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=FAMILY_PLANNERS),
-        trajectories=expand("data/trajectories/{family}/{planner}.parquet", family=FAMILIES, planner=FAMILY_PLANNERS),
+        instances=expand(paths.INSTANCES, family=FAMILIES, split="eval"),
+        results=expand(paths.RESULTS, family=FAMILIES, planner=FAMILY_PLANNERS),
+        trajectories=expand(paths.TRAJECTORIES, family=FAMILIES, planner=FAMILY_PLANNERS),
     output:
         png=report("reports/figures/families.png", caption="../report/families.rst", category="3 Appendix",
                    labels={"paper label": "fig:appendix_domains", "artefact": "families"}),
@@ -58,16 +52,15 @@ rule families_figure:
         index=FAMILY_INDEX,
         note=index_note(FAMILY_INDEX),
         planners=" ".join(FAMILY_PLANNERS),
-    threads: 1
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/figures/families.log",
     shell:
-        "dualmp families-figure --instances {input.instances} --index {params.index} --results-dir data/results "
+        "dualmp families-figure --instances {input.instances} --index {params.index} --results-dir {params.results_dir} "
         "--planners {params.planners} --out {output.png} > {log} 2>&1"
 
 
@@ -79,9 +72,9 @@ rule family_figures:
 
 rule quality_visuals:
     input:
-        instances="data/instances/{family}/eval.parquet",
-        results=expand("data/results/{{family}}/{planner}.parquet", planner=QUALITY_PLANNERS),
-        trajectories=expand("data/trajectories/{{family}}/{planner}.parquet", planner=QUALITY_PLANNERS),
+        instances=paths.fill(paths.INSTANCES, split="eval"),
+        results=expand(paths.RESULTS, planner=QUALITY_PLANNERS, allow_missing=True),
+        trajectories=expand(paths.TRAJECTORIES, planner=QUALITY_PLANNERS, allow_missing=True),
     output:
         png=report("reports/figures/quality_visuals_{family}_{qidx}.png", caption="../report/quality_visuals.rst",
                    category="3 Appendix", labels={"paper label": "fig:appendix_quality_visual",
@@ -89,23 +82,22 @@ rule quality_visuals:
         pdf="reports/figures/quality_visuals_{family}_{qidx}.pdf",
     params:
         planners=" ".join(QUALITY_PLANNERS),
+        results_dir=results_dir,
         note=lambda w: index_note(int(w.qidx)),
-    threads: 1
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/figures/quality_visuals_{family}_{qidx}.log",
     shell:
-        "dualmp quality-figure --instances {input.instances} --index {wildcards.qidx} --results-dir data/results "
+        "dualmp quality-figure --instances {input.instances} --index {wildcards.qidx} --results-dir {params.results_dir} "
         "--planners {params.planners} --out {output.png} > {log} 2>&1"
 
 
 rule charts:
     input:
-        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+        results=rules.results.input,
     output:
         png=report("reports/figures/success_runtime.png", caption="../report/charts.rst", category="1 Main results",
                    labels={"paper label": "tab:main_results, tab:per_family (chart)", "artefact": "success_runtime"}),
@@ -113,40 +105,38 @@ rule charts:
         csv="reports/figures/success_runtime.csv",
     params:
         config=RUN_CONFIG,
+        reads=reads("charts"),  # rerun trigger: the registry (its configurations and their order)
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
-    threads: 1
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/charts.log",
     shell:
-        "dualmp charts --results-dir data/results --families {params.families} --config {params.config} "
+        "dualmp charts --results-dir {params.results_dir} --families {params.families} --config {params.config} "
         "--out {output.png} > {log} 2>&1"
 
 
 rule qcomponents:
     input:
-        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+        results=rules.results.input,
     output:
         expand("reports/tables/qcomponents.{ext}", ext=["md", "csv", "tex"]),
     params:
         config=RUN_CONFIG,
+        reads=reads("qcomponents"),  # rerun trigger: the registry
         families=" ".join(FAMILIES),
-        planners=" ".join(PLANNERS),  # rerun trigger; the CLI takes them, in the registry's order, from the config
-    threads: 1
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/qcomponents.log",
     shell:
-        "dualmp qcomponents --results-dir data/results --families {params.families} --config {params.config} "
+        "dualmp qcomponents --results-dir {params.results_dir} --families {params.families} --config {params.config} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -160,14 +150,11 @@ rule hyper_tables:
     params:
         config=RUN_CONFIG,
         dagger=lambda w, input: f"--dagger {input.dagger[0]}" if input.dagger else "",
-        # rerun triggers: every config section the tables print
-        cfg=canon({k: config[k] for k in ("splits", "robot", "s1", "s2", "continual", "evaluate", "dual")}),
-    threads: 1
+        reads=reads("hyper"),  # rerun trigger: every config value the tables print
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/hyper.log",
     shell:
@@ -182,18 +169,17 @@ rule compute_table:
         rules.demonstrations.input,
         rules.s1_models.input,
         rules.results.input,
-        expand("data/continual/{family}/{teacher}/probe.parquet", family=FAMILIES, teacher=TEACHERS),
+        rules.table4.input,
     output:
         expand("reports/tables/{table}.{ext}", table=["compute", "compute_families"], ext=["md", "csv", "tex"]),
     params:
         config=RUN_CONFIG,
+        reads=reads("compute"),  # rerun trigger
         planners=" ".join(PLANNERS),
-    threads: 1
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/compute.log",
     shell:
@@ -210,7 +196,7 @@ TABLES += ["ablation"] if config.get("ablation") else []
 
 rule tables:
     input:
-        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+        results=rules.results.input,
     output:
         expand("reports/tables/{table}.{ext}", table=TABLES, ext=["md", "csv", "tex"]),
         "reports/tables/comparison.md",
@@ -219,18 +205,16 @@ rule tables:
     params:
         config=RUN_CONFIG,
         families=" ".join(FAMILIES),
-        registry=canon({n: c.settings() | {"label": c.label, "compare": c.compare} for n, c in REGISTRY.items()}),
-        ablation=config.get("ablation", []),
-    threads: 1
+        reads=reads("tables"),  # rerun trigger: the registry (names, labels, settings) and the ablation
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/tables.log",
     shell:
-        "dualmp tables --results-dir data/results --families {params.families} --config {params.config} "
+        "dualmp tables --results-dir {params.results_dir} --families {params.families} --config {params.config} "
         "--out reports/tables > {log} 2>&1"
 
 
@@ -238,7 +222,7 @@ rule tables:
 # the quality-threshold sweeps joined in threshold order, the Pareto front.
 rule pareto:
     input:
-        expand("data/results/{family}/{planner}.parquet", family=FAMILIES, planner=PLANNERS),
+        results=rules.results.input,
     output:
         "reports/tables/pareto.csv",
         report("reports/figures/pareto.png", caption="../report/pareto.rst", category="1 Main results",
@@ -247,17 +231,16 @@ rule pareto:
     params:
         config=RUN_CONFIG,
         families=" ".join(FAMILIES),
-        registry=canon({n: c.settings() | {"label": c.label} for n, c in REGISTRY.items()}),
-    threads: 1
+        reads=reads("pareto"),  # rerun trigger: the registry
+        results_dir=results_dir,
     resources:
-        mem_mb=MEM_SMALL,
-        runtime=MIN_RUNTIME,
+        **SMALL_JOB,
     conda:
-        "../envs/dualmp.yaml"
+        DUALMP_ENV
     log:
         "logs/reports/pareto.log",
     shell:
-        "dualmp pareto --results-dir data/results --families {params.families} --config {params.config} "
+        "dualmp pareto --results-dir {params.results_dir} --families {params.families} --config {params.config} "
         "--csv reports/tables/pareto.csv --figure reports/figures/pareto > {log} 2>&1"
 
 
@@ -291,12 +274,10 @@ for _table, (_cat, _label) in HTML_TABLES.items():
         output:
             report(f"reports/html/{_table}.html", caption=f"../report/{_table}.rst", category=_cat,
                    labels={"paper label": _label, "artefact": _table}),
-        threads: 1
         resources:
-            mem_mb=MEM_SMALL,
-            runtime=MIN_RUNTIME,
+            **SMALL_JOB,
         conda:
-            "../envs/dualmp.yaml"
+            DUALMP_ENV
         log:
             f"logs/reports/html_{_table}.log",
         shell:

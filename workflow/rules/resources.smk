@@ -6,9 +6,9 @@
 # `--resources mem_mb=...` cap them.  Retries (profiles/slurm) double the
 # runtime per attempt, for a node that was slower than ours.
 #
-# threads: every step is one thread.  The S2 solvers are single-threaded, the
-# S1 network is small (a second thread gains little), and one thread keeps
-# training bit-reproducible.  `--set-threads train_base=4` (or a profile's
+# threads: every step is one thread, Snakemake's default (no rule sets any).
+# The S2 solvers are single-threaded, the S1 network is small (a second thread
+# gains little), and one thread keeps training bit-reproducible.  `--set-threads train_base=4` (or a profile's
 # set-threads) gives a rule more; the CLI follows {threads} (torch and BLAS).
 import math
 from types import SimpleNamespace
@@ -31,6 +31,7 @@ MEM_SOLVE = 1000         # solve / dagger: ~350 MB, 855 MB while gcc compiles th
 MEM_JIT = 1500
 MEM_TRAIN = 2000         # ~460 MB at 100 train instances; LSM's 40k-row sets more
 MEM_SMALL = 500          # gather, demos, tables, figures: < 300 MB
+SMALL_JOB = {"mem_mb": MEM_SMALL, "runtime": MIN_RUNTIME}  # the resources of every small rule
 
 
 def _factor(family):
