@@ -96,11 +96,14 @@ def _pick(node: Any, paths: list[list[str]]) -> Any:
 
 
 def _drop(node: dict, path: list[str]) -> None:
-    for name in path[:-1]:
-        node = node.get(name)
-        if not isinstance(node, dict):
-            return
-    node.pop(path[-1], None)
+    """Remove ``path`` from ``node``, and the sections on it that this leaves empty."""
+    head, rest = path[0], path[1:]
+    if rest and isinstance(node.get(head), dict):
+        _drop(node[head], rest)
+        if not node[head]:
+            del node[head]
+    elif not rest:
+        node.pop(head, None)
 
 
 def select(cfg: Mapping, command: str, args: Mapping[str, Any] | None = None, without: tuple[str, ...] = ()) -> dict:

@@ -1,6 +1,7 @@
 """End-to-end: the Snakemake workflow on config/test.yaml in a temporary directory."""
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -178,6 +179,7 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
     # restarting after completion redoes nothing
     cfgs = ("--configfile", "config/test.yaml", "config/ci.yaml")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "all", *cfgs).stdout
+    _check_reruns_follow_the_declarations(tmp_path, cfgs, merged)
     # a --config override reruns exactly the steps that read the value (and what follows
     # them): the metacognitive controller's threshold only the DMP evaluations ...
     # (and the hyperparameter tables, which print both sections)
@@ -232,6 +234,64 @@ def test_all_end_to_end_two_families(tmp_path, root, test_cfg):
         again = pd.read_parquet(tmp_path / f"data/results/{f}/{p}.parquet")
         pd.testing.assert_frame_equal(rows.drop(columns=timing), again.drop(columns=timing), obj=f"{f}/{p}")
     assert "Nothing to be done" in _snake(tmp_path, "-n", "results", *cfgs, *per_family).stdout
+
+
+# --config overrides of keys outside the registry (where a job's trigger is the selection
+# its command reads, with no configuration's resolved settings beside it)
+OVERRIDES = [
+    {"s1": {"train": {"epochs": 3}}},
+    {"s1": {"dagger": {"replay": 0.5}}},
+    {"continual": {"lr": 5.0e-5}},
+    {"splits": {"probe": {"seed": 701}}},
+    {"generalisation": {"eval_count": 1}},
+    {"s2": {"timeout_s": 30}},
+]
+
+
+def _shell_jobs(dry: str) -> list[tuple[list[str], str]]:
+    """(output files, `dualmp` shell command) of each job a dry run with --printshellcmds lists."""
+    jobs = []
+    for block in re.split(r"\n(?=\[[^\n]*\d\d:\d\d:\d\d \d{4}\]\n)", dry):
+        out = re.search(r"\n\s*output: ([^\n]*)", block)
+        cmd = re.search(r"Shell command: (dualmp [^>]*)", block)
+        if out and cmd:
+            jobs.append((out.group(1).split(", "), cmd.group(1)))
+    return jobs
+
+
+def _check_reruns_follow_the_declarations(tmp_path, cfgs, merged):
+    """A changed config value reruns exactly the jobs whose command reads it: the outputs
+    whose params changed (`snakemake --summary`: every job's, downstream ones too) are
+    those of the jobs whose `dualmp` command, parsed by the CLI itself, is handed a
+    different selection of the config (dualmp/config_reads.py)."""
+    import shlex
+
+    from dualmp.cli import build_parser
+    from dualmp.config import merge
+    from dualmp.config_reads import select
+
+    parser = build_parser()
+    jobs = []
+    for outputs, cmd in _shell_jobs(_snake(tmp_path, "-n", "-F", "--printshellcmds", "all", *cfgs).stdout):
+        a = parser.parse_args(shlex.split(cmd)[1:])
+        if getattr(a, "config", None):
+            jobs.append((outputs, a.command, vars(a)))
+    assert {c for _, c, _ in jobs} >= {"instances", "solve", "train", "dagger", "generalise", "hyper", "tables"}
+    for over in OVERRIDES:
+        (top, value), = over.items()
+        flag = f"{top}={json.dumps(value)}"
+        after = merge(merged, over)
+        want = {f for outputs, command, args in jobs
+                if select(merged, command, args) != select(after, command, args) for f in outputs}
+        summary = _snake(tmp_path, "--summary", "all", *cfgs, "--config", flag).stdout
+        got = {row[0] for row in (line.split("\t") for line in summary.splitlines()) if row[-2:-1] == ["params changed"]}
+        assert want and got == want, (flag, sorted(got - want)[:5], sorted(want - got)[:5])
+    # adding a DAgger round redoes no earlier round: only round 2's two jobs per
+    # (family, teacher) are new, and no DAgger or evaluation job reruns for its params
+    dry = _snake(tmp_path, "-n", "all", *cfgs, "--config", 's1={"dagger": {"rounds": 2}}').stdout
+    rounds = _jobs(dry, "dagger_relabel") + _jobs(dry, "dagger_train")
+    assert len(rounds) == 2 * 2 * 2 and all(w.endswith("round=2") for w in rounds), rounds
+    assert not _jobs(dry, "evaluate_shard") and not _jobs(dry, "train_base") and not _jobs(dry, "continual_train")
 
 
 def _check_generalisation(tmp_path, cfg, fams):
