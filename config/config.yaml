@@ -134,9 +134,10 @@ evaluate:
   # busy, and every job more costs a process start (~3 s: Python, CasADi, torch, the
   # model); the SLURM profile sets 8, so a cluster runs the shards at once
   shards: 1
-  # true: one job per family solves every configuration in turn (needs shards: 1;
-  # the tiny config, where a configuration's solves take less than its process
-  # start). A changed configuration then reruns the family's whole evaluation.
+  # true: one job per family solves every configuration in turn (that job is the one
+  # shard: shards, the SLURM profile's too, is then 1; the tiny config, where a
+  # configuration's solves take less than its process start). A changed
+  # configuration then reruns the family's whole evaluation.
   per_family: false
 
 # The configuration registry (dualmp/configurations.py, docs/configurations.md):
