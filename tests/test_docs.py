@@ -139,7 +139,10 @@ def test_data_md_documents_every_column(tmp_path):
 
 
 def rule_outputs(smk_text: str) -> list[str]:
-    """The quoted data/ paths of every ``output:`` block of a rule file."""
+    """The data/ path patterns of every ``output:`` block of a rule file: quoted paths, and
+    the templates of dualmp/paths.py it names (``paths.NAME``, ``paths.fill(paths.NAME, ...)``)."""
+    from dualmp import paths as layout
+
     paths, indent = [], None
     for line in smk_text.splitlines():
         depth = len(line) - len(line.lstrip())
@@ -151,6 +154,10 @@ def rule_outputs(smk_text: str) -> list[str]:
         if indent is not None:
             # expand("data/x/{{family}}/{planner}..."): {{family}} is the wildcard, {planner} expanded
             paths += [re.sub(r"\{\{(\w+)\}\}", r"{\1}", p) for p in re.findall(r'"(data/[^"]+)"', line)]
+            fills = re.findall(r"paths\.fill\([^()]*\)", line)
+            paths += [eval(call, {"paths": layout}) for call in fills]  # noqa: S307 (the rule file's own expression)
+            rest = re.sub(r"paths\.fill\([^()]*\)", "", line)
+            paths += [getattr(layout, name) for name in re.findall(r"paths\.([A-Z_]+)", rest)]
     return paths
 
 
