@@ -8,7 +8,8 @@ from .. import __version__
 from .. import config as cfgmod
 from ..io import CorruptFileError
 from . import bench, figures, instances, reports, solve, train
-from .common import CLIError
+from ..config_reads import select
+from .common import CLIError, load_config
 
 # Heavy libraries (pandas, torch, CasADi, matplotlib) are imported inside the
 # subcommands that need them: each Snakemake job is one CLI call, so start-up
@@ -50,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging()
     try:
+        if getattr(args, "config", None):  # the subcommand sees only what it declares (dualmp/config_reads.py)
+            args.config = select(load_config(args.config), args.command, vars(args))
         args.func(args)
     except Exception as exc:
         if not isinstance(exc, _user_errors()):

@@ -21,9 +21,12 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def load_config(paths: list[str] | None) -> dict:
+def load_config(paths: list[str] | dict | None) -> dict:
     """The merged config of ``paths`` (later files overlay earlier ones), {} when none is given:
-    every subcommand reads its config through here."""
+    every subcommand reads its config through here.  A dict is the selection ``main`` made
+    already (what the subcommand declares in dualmp/config_reads.py) and is returned as it is."""
+    if isinstance(paths, dict):
+        return paths
     return cfgmod.load(paths) if paths else {}
 
 

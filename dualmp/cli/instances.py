@@ -19,7 +19,7 @@ def cmd_instances(a: argparse.Namespace) -> None:
     if a.family not in cfg["family_params"]:
         raise CLIError(f"family {a.family!r} has no entry under family_params")
     if a.split not in cfg["splits"]:
-        raise CLIError(f"split {a.split!r} is not one of {sorted(cfg['splits'])}")
+        raise CLIError(f"split {a.split!r} has no entry under splits")
     t0 = time.perf_counter()
     scenarios = generate_split(a.family, a.split, cfg)
     write_instances(scenarios, a.out)
