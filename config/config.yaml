@@ -110,12 +110,13 @@ s1:
     capture_radius: 4.0  # (ours) within 4 m of the goal and in clear view of it, steer straight in (0: off, the paper)
     # escape (ours, NeuralPlanner default true): the filter's last tier, full-authority
     # controls in 16 directions; false gives the paper's tiers
-  # (ours) the route follower, S1 with no learning (dualmp.planners.follower, planner RF):
-  # steer at `speed` towards the point `lookahead` ahead on the guidance route, drift cancelled
+  # (ours) the route follower, S1 with no learning (dualmp.planners.follower, configuration RF):
+  # steer at `speed` towards the point `lookahead` ahead on the guidance route, drift
+  # cancelled; chosen on the first 30 probe instances per family (docs/s1.md)
   follower:
-    speed: 1.0
+    speed: 2.0
     lookahead: 0.3
-    hold: 1
+    hold: 4
   # (ours, docs/deviations.md) DAgger on the train split before evaluation: S1 is rolled
   # out on the train instances, its rejected rollouts are relabelled by its teacher from
   # `states` states evenly spaced along them, and the model is fine-tuned on the
@@ -201,6 +202,21 @@ configurations:
     s1: *s1_ours_mpc
     s2: {planner: mpc}
     mc: {<<: *mc_ours_warm, warm_confidence: 0.75}
+  # (ours) S1 with no learning: the route follower (s1.follower) alone and as the S1 of
+  # each dual arm, so every table answers whether the network earns its place
+  RF:
+    label: RF (route follower)
+    s1: &s1_follower {follower: {}, planner: *s1_ours}
+  DMP-CBF-RF:
+    label: DMP-CBF (route-follower S1)
+    s1: *s1_follower
+    s2: {planner: cbf}
+    mc: *mc_ours_cbf
+  DMP-MPC-RF:
+    label: DMP-MPC (route-follower S1)
+    s1: *s1_follower
+    s2: {planner: mpc}
+    mc: *mc_ours_mpc
   # (ours, beyond the paper) the cross-teacher arms: each S2 with the S1 the other S2 taught
   DMP-CBF-xt:
     label: DMP-CBF (MPC-taught S1)

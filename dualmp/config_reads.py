@@ -26,8 +26,8 @@ from typing import Any, Mapping
 # The keys the configuration registry resolves its entries from
 # (dualmp.configurations.registry: every entry over the s1 / s2 / dual defaults,
 # the DAgger stages built, the ablation's names).
-REGISTRY: tuple[str, ...] = ("configurations", "ablation", "s1.planner", "s1.dagger.rounds", "s2.cbf", "s2.mpc",
-                             "dual")
+REGISTRY: tuple[str, ...] = ("configurations", "ablation", "s1.planner", "s1.follower", "s1.dagger.rounds", "s2.cbf",
+                             "s2.mpc", "dual")
 
 # the relabel and fine-tuning settings of --section (s1.dagger or continual), not
 # how many rounds there are

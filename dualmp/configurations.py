@@ -36,6 +36,7 @@ PAPER_ROWS = ("NN", "CBF", "MPC", "DMP-CBF", "DMP-MPC", "DMP-Warm")  # the paper
 STAGE_RE = re.compile(r"^(base|dagger([1-9][0-9]*))$")
 _TOP_KEYS = {"label", "compare", "s1", "s2", "mc", "eval_count"}
 _S1_KEYS = {"teacher", "stage", "planner"}
+_FOLLOWER_KEYS = {"follower", "planner"}  # s1 of a route-follower configuration
 _S2_KEYS = {"planner", "settings"}
 PORTFOLIO = "portfolio"  # s2.planner of a portfolio of S2s
 _PORTFOLIO_KEYS = {"planner", "solvers", "settings", "options"}
@@ -51,6 +52,14 @@ class S1Spec:
     teacher: str
     stage: str
     planner: dict = field(default_factory=dict)  # resolved S1Options fields
+
+
+@dataclass(frozen=True)
+class FollowerSpec:
+    """An S1 with no network: the route follower (``planners/follower.py``)."""
+
+    follower: dict = field(default_factory=dict)  # resolved FollowerSettings fields
+    planner: dict = field(default_factory=dict)  # resolved S1Options fields (the loop around it)
 
 
 @dataclass(frozen=True)
@@ -96,7 +105,7 @@ class MCSpec:
 class Configuration:
     name: str
     label: str
-    s1: S1Spec | None = None
+    s1: S1Spec | FollowerSpec | None = None
     s2: S2Spec | PortfolioSpec | None = None
     mc: MCSpec | None = None
     compare: str | None = None  # the paper's Table-1 row our numbers are set beside
@@ -122,7 +131,9 @@ class Configuration:
 
     def model_path(self, family: str, models_dir: str = paths.MODELS_DIR) -> str | None:
         """The S1 checkpoint this configuration evaluates on ``family`` (None without S1)."""
-        return None if self.s1 is None else paths.model_path(family, self.s1.teacher, self.s1.stage, models_dir)
+        if not isinstance(self.s1, S1Spec):  # no S1, or the route follower
+            return None
+        return paths.model_path(family, self.s1.teacher, self.s1.stage, models_dir)
 
     def portfolio_path(self, family: str, portfolio_dir: str = paths.PORTFOLIO_DIR) -> str | None:
         """The portfolio model table this configuration evaluates with (None without a portfolio)."""
@@ -150,7 +161,12 @@ class Configuration:
         s1 = s2 = None
         if isinstance(self.s2, PortfolioSpec):
             return self._build_portfolio(model, portfolio)
-        if self.s1 is not None:
+        if isinstance(self.s1, FollowerSpec):
+            from .planners.follower import RouteFollower
+            from .planners.s1_options import FollowerSettings, S1Options
+
+            s1 = RouteFollower(FollowerSettings(**self.s1.follower), S1Options(**self.s1.planner))
+        elif self.s1 is not None:
             path = model.get(self.s1.teacher) if isinstance(model, Mapping) else model
             if not path:
                 raise ValueError(f"configuration {self.name} needs an S1 checkpoint taught by "
@@ -217,17 +233,30 @@ def _dual_settings(name: str, *layers: Mapping) -> dict:
     return {k: v for k, v in full.items() if not (k in off and v == off[k])}
 
 
+def _resolved(cls, key: str, name: str, *layers: Mapping) -> dict:
+    """The settings dataclass ``cls`` of registry field ``key`` over the config's defaults,
+    complete (so two entries differ in their settings exactly where their planners differ)
+    and checked; an unknown or bad value names the configuration and the field."""
+    for values in layers:
+        _unknown(name, f"{key}.", values, {f.name for f in fields(cls)})
+    try:
+        return asdict(cls.from_config(*layers))
+    except ValueError as exc:
+        raise _fail(name, key, str(exc)) from None
+
+
 def _s1_options(name: str, *layers: Mapping) -> dict:
-    """The S1 planner options, complete (the defaults filled in), so that two entries
-    differ in their settings exactly where their planners differ; checked."""
+    """The S1 planner options (``S1Options``)."""
     from .planners.s1_options import S1Options
 
-    for values in layers:
-        _unknown(name, "s1.planner.", values, {f.name for f in fields(S1Options)})
-    try:
-        return asdict(S1Options.from_config(*layers))
-    except ValueError as exc:
-        raise _fail(name, "s1.planner", str(exc)) from None
+    return _resolved(S1Options, "s1.planner", name, *layers)
+
+
+def _follower(name: str, *layers: Mapping) -> dict:
+    """The route follower's settings (``FollowerSettings``)."""
+    from .planners.s1_options import FollowerSettings
+
+    return _resolved(FollowerSettings, "s1.follower", name, *layers)
 
 
 def _s2_settings(name: str, planner: str, values: Mapping) -> dict:
@@ -297,7 +326,11 @@ def parse_configuration(name: str, entry: Mapping, cfg: Mapping) -> Configuratio
     if s1e is None and s2e is None:
         raise _fail(name, "s1", "a configuration needs an s1, an s2, or both")
     s1 = s2 = mc = None
-    if s1e is not None:
+    if s1e is not None and "follower" in s1e:
+        _unknown(name, "s1.", s1e, _FOLLOWER_KEYS)
+        s1 = FollowerSpec(_follower(name, (cfg.get("s1") or {}).get("follower") or {}, _section(name, s1e, "follower") or {}),
+                          _s1_options(name, (cfg.get("s1") or {}).get("planner") or {}, _section(name, s1e, "planner") or {}))
+    elif s1e is not None:
         _unknown(name, "s1.", s1e, _S1_KEYS)
         teacher, stage = s1e.get("teacher"), s1e.get("stage")
         if teacher not in TEACHERS:

@@ -7,6 +7,7 @@ step) with a hard SIGALRM backstop for a solver stuck inside one call.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -75,24 +76,46 @@ def solve_batch(planner, scenarios: list[Scenario], budget_s: float, label: str 
 
     ``config_hash`` ties every row to the registry entry that built the planner
     (``configurations.Configuration.settings_hash``)."""
+    label = label or getattr(planner, "name", "planner")
+    return solve_paired({label: (planner, scenarios, config_hash)}, budget_s, log)[label]
+
+
+def solve_paired(arms: dict[str, tuple], budget_s: float, log=None) -> dict[str, tuple[pd.DataFrame, pd.DataFrame, list[Rollout]]]:
+    """``solve_batch`` for several planners in one process, instance by instance.
+
+    ``arms``: label -> (planner, its scenarios, config_hash); a planner may have fewer
+    instances than another (a study on the first N).  At every instance the planners
+    that have it run one after the other, in the arms' order at even positions and in
+    the reverse order at odd ones, each on a fresh copy of the instance (no route or
+    grid another planner cached): a load change on the machine hits both sides of a
+    comparison alike, and neither inherits the other's per-instance work.  The rows of
+    each planner are the ones ``solve_batch`` would give it alone (timings aside)."""
     from .progress import Progress
 
-    label = label or getattr(planner, "name", "planner")
-    dual = callable(getattr(planner, "plan_with_outcome", None))
-    rows, trajs, rollouts = [], [], []
-    progress = Progress(len(scenarios), f"solve {label}")
-    for sc in scenarios:
-        ro = solve_one(planner, sc, budget_s)
-        r = result_row(sc, ro, label, config_hash, dual)
-        rows.append(r)
-        trajs.append(trajectory_row(sc, ro, label))
-        rollouts.append(ro)
-        if log:
-            log(f"{sc.instance_id} {label}: success={r['success']} solved_by={r['solved_by']} "
-                f"escalated={r['escalated']} status={r['status']} {r['runtime_ms']:.0f} ms {r['error']}")
-        progress.step(sc.instance_id)
-    return (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
-            pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
+    order: list[str] = []  # every instance id once, in the order the arms list them
+    for _, scenarios, _ in arms.values():
+        order += [sc.instance_id for sc in scenarios if sc.instance_id not in order]
+    index = {label: {sc.instance_id: sc for sc in scenarios} for label, (_, scenarios, _) in arms.items()}
+    out = {label: ([], [], []) for label in arms}
+    progress = Progress(len(order), "solve " + ", ".join(arms))
+    for i, iid in enumerate(order):
+        labels = [lab for lab in arms if iid in index[lab]]
+        for label in (labels if i % 2 == 0 else labels[::-1]):
+            planner, _, config_hash = arms[label]
+            sc = replace(index[label][iid], _cache={})
+            ro = solve_one(planner, sc, budget_s)
+            r = result_row(sc, ro, label, config_hash, callable(getattr(planner, "plan_with_outcome", None)))
+            rows, trajs, rollouts = out[label]
+            rows.append(r)
+            trajs.append(trajectory_row(sc, ro, label))
+            rollouts.append(ro)
+            if log:
+                log(f"{sc.instance_id} {label}: success={r['success']} solved_by={r['solved_by']} "
+                    f"escalated={r['escalated']} status={r['status']} {r['runtime_ms']:.0f} ms {r['error']}")
+        progress.step(iid)
+    return {label: (pd.DataFrame(rows, columns=list(RESULT_COLUMNS)),
+                    pd.DataFrame(trajs, columns=list(TRAJECTORY_COLUMNS)), rollouts)
+            for label, (rows, trajs, rollouts) in out.items()}
 
 
 def shard(items: list, spec: str | None) -> list:

@@ -9,7 +9,8 @@ import pytest
 from dualmp.dynamics import Drift, drift_np
 from dualmp.learning.subgoal import SubgoalTracker
 from dualmp.metrics import verify
-from dualmp.planners.follower import FollowerSettings, RouteFollower
+from dualmp.planners.follower import RouteFollower
+from dualmp.planners.s1_options import FollowerSettings
 from dualmp.scenario import Scenario
 
 from conftest import s1_options
@@ -50,3 +51,22 @@ def test_it_goes_round_the_wall_where_the_goal_direction_does_not():
     assert ro.status == "reached", ro.error
     assert verify(sc, ro.states).success
     assert ro.states[:, 0].max() > 6.0  # through the gap at x > 6
+
+
+def test_the_registry_builds_the_follower_alone_and_as_a_dual_arm_s1(paper_cfg):
+    from dualmp.configurations import ConfigurationError, registry
+    from dualmp.planners.dual import DualPlanner
+
+    reg = registry(paper_cfg)
+    rf, dual = reg["RF"], reg["DMP-MPC-RF"]
+    assert rf.kind == "S1" and dual.kind == "dual"
+    assert rf.model_path("SW") is None and dual.model_path("SW") is None  # no checkpoint to train or read
+    assert rf.s1.follower == paper_cfg["s1"]["follower"]
+    assert rf.s1.planner["comfort_margin"] == paper_cfg["configurations"]["RF"]["s1"]["planner"]["comfort_margin"]
+    p = rf.build()
+    assert isinstance(p, RouteFollower) and p.speed == paper_cfg["s1"]["follower"]["speed"]
+    d = dual.build()
+    assert isinstance(d, DualPlanner) and isinstance(d.s1, RouteFollower)
+    bad = {**paper_cfg, "configurations": {"X": {"label": "X", "s1": {"follower": {"sped": 1.0}}}}}
+    with pytest.raises(ConfigurationError, match="s1.follower.sped"):
+        registry(bad)

@@ -10,7 +10,7 @@ import pytest
 from dualmp.cli import main
 from dualmp.configurations import make_planner
 from dualmp.planners.base import Rollout
-from dualmp.solve import RESULT_COLUMNS, shard, solve_batch, unshard
+from dualmp.solve import RESULT_COLUMNS, shard, solve_batch, solve_paired, unshard
 
 from conftest import box_scenario
 
@@ -59,6 +59,38 @@ def test_every_failure_is_one_row(monkeypatch):
         assert (res["status"] == status).all()
         assert res["error"].str.contains(text).all()
         assert (res["solved_by"] == "none").all()
+
+
+class Recorder:
+    """Records the order of its calls in a shared log and whether the instance came fresh."""
+
+    def __init__(self, name, log):
+        self.name, self.log = name, log
+
+    def plan(self, sc, budget_s=60.0, warm_start=None):
+        fresh = "seen" not in sc._cache
+        sc.cached("seen", lambda: True)
+        self.log.append((sc.instance_id, self.name, fresh))
+        return Rollout(np.stack([sc.start, sc.start]), np.zeros((1, 2)), "timeout", self.name)
+
+
+def test_paired_solving_alternates_who_runs_first_on_fresh_instances():
+    """Instance-first: at even positions A then B, at odd ones B then A; a planner with
+    fewer instances (a study) runs only on its own; every run sees an empty cache."""
+    scs = [box_scenario() for _ in range(5)]
+    for i, sc in enumerate(scs):
+        object.__setattr__(sc, "instance_id", f"I{i}")
+    log = []
+    out = solve_paired({"A": (Recorder("A", log), scs, "ha"), "B": (Recorder("B", log), scs[:3], "hb")}, 5.0)
+    assert [(i, n) for i, n, _ in log] == [("I0", "A"), ("I0", "B"), ("I1", "B"), ("I1", "A"), ("I2", "A"),
+                                           ("I2", "B"), ("I3", "A"), ("I4", "A")]
+    assert all(fresh for _, _, fresh in log)
+    assert list(out["A"][0]["instance_id"]) == [f"I{i}" for i in range(5)]
+    assert list(out["B"][0]["instance_id"]) == ["I0", "I1", "I2"]
+    assert set(out["B"][0]["config_hash"]) == {"hb"}
+    alone = solve_batch(Recorder("A", []), scs, 5.0, "A", config_hash="ha")[0]
+    timing = ["runtime_ms", "cpu_ms", "s1_ms", "s2_ms"]
+    pd.testing.assert_frame_equal(out["A"][0].drop(columns=timing), alone.drop(columns=timing))
 
 
 def test_shard_partitions():

@@ -53,7 +53,7 @@ class Variant:
         """The S2 this variant is measured against: its own, or its S1 teacher's."""
         if self.conf.s2 is not None:
             return self.conf.s2.name
-        return self.conf.s1.teacher.upper() if self.conf.s1 is not None else None
+        return getattr(self.conf.s1, "teacher", "").upper() or None  # None: no S1, or the route follower
 
 
 def parse_variant(spec: str, reg: dict[str, Configuration]) -> Variant:

@@ -44,14 +44,15 @@ def _fill(template: str | None, **fields: str) -> str | None:
 
 
 def cmd_solve(a: argparse.Namespace) -> None:
-    """Every instance with one planner, or with several in turn (one process: the imports,
-    the config and the instances are loaded once; each planner's rows are what a call of
-    its own gives)."""
+    """Every instance with one planner, or with several instance by instance, alternating
+    which runs first (one process: the imports, the config and the instances are loaded
+    once, and the planners' times are paired; each planner's rows are what a call of its
+    own gives, timings aside)."""
     from ..torch_setup import set_threads
 
     set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
     from ..configurations import registry
-    from ..solve import solve_batch
+    from ..solve import solve_paired
     from ..userscenario import load_instances
 
     many = len(a.planner) > 1
@@ -72,20 +73,22 @@ def cmd_solve(a: argparse.Namespace) -> None:
     for name in a.planner:  # every name is known before any work
         _check_planner(name, reg)
     every = load_instances(a.instances, cfg.get("robot"))
+    arms = {}
     for name in a.planner:
         conf = reg.get(name)
         model = a.model
-        if conf is not None and conf.s1 is not None:
+        if conf is not None and conf.model_path("FAMILY") is not None:  # an S1 network (not the route follower)
             model = _fill(a.model, teacher=conf.s1.teacher, stage=conf.s1.stage)
         planner, config_hash = _build_planner(name, cfg, model, a.portfolio, reg)
         first = a.first
         if a.eval_counts and conf is not None and conf.eval_count is not None:
             first = conf.eval_count if first is None else min(first, conf.eval_count)
-        scenarios = _select(every, a.instances, a.index, a.shard, first)
         if hasattr(planner, "prepare"):
             t = planner.prepare()
             _log(f"{name}: one-off solver build {t:.2f} s (not charged to any instance)")
-        results, trajs, _ = solve_batch(planner, scenarios, float(timeout), name, log=_log, config_hash=config_hash)
+        arms[name] = (planner, _select(every, a.instances, a.index, a.shard, first), config_hash)
+    # instance by instance, alternating which planner runs first (solve.solve_paired)
+    for name, (results, trajs, _) in solve_paired(arms, float(timeout), log=_log).items():
         out = _fill(a.out, planner=name)
         _write_parquet(results, out)
         if a.trajectories:

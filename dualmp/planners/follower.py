@@ -17,38 +17,12 @@ proposes the control, and RF plugs into every dual arm as S1 does.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any, Mapping
-
 import numpy as np
 
 from ..scenario import Scenario
 from .base import LoopSettings
 from .neural import NeuralPlanner, SafetyFilter
-from .s1_options import S1Options
-
-SECTION = "s1.follower"
-
-
-@dataclass(frozen=True)
-class FollowerSettings:
-    """The route follower's gains (config ``s1.follower``)."""
-
-    speed: float  # m/s along the route
-    lookahead: float  # m: the carrot's distance ahead of the robot's projection on the route
-    hold: int  # steps each control is held (1: a fresh control every step)
-
-    def __post_init__(self) -> None:
-        from ..config import check_section
-
-        check_section(SECTION, asdict(self))
-
-    @classmethod
-    def from_config(cls, *layers: Mapping | None, **overrides: Any) -> "FollowerSettings":
-        from ..config import settings
-
-        return settings(cls, SECTION, *layers, **overrides)
-
+from .s1_options import FollowerSettings, S1Options
 
 class RouteFollower(NeuralPlanner):
     """S1 without a network: the route follower above, through the S1 loop."""

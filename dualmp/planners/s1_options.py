@@ -1,4 +1,5 @@
-"""The S1 planner's run-time options (config ``s1.planner``), without torch.
+"""The S1 planners' run-time options (config ``s1.planner``) and the route follower's
+(``s1.follower``), without torch.
 
 A module of its own so that resolving the configuration registry at DAG build,
 and checking a config, import no planner code.  The
@@ -37,3 +38,26 @@ class S1Options:
         from ..config import settings
 
         return settings(cls, SECTION, *layers, **overrides)
+
+
+FOLLOWER_SECTION = "s1.follower"
+
+
+@dataclass(frozen=True)
+class FollowerSettings:
+    """The route follower's gains (config ``s1.follower``)."""
+
+    speed: float  # m/s along the route
+    lookahead: float  # m: the carrot's distance ahead of the robot's projection on the route
+    hold: int  # steps each control is held (1: a fresh control every step)
+
+    def __post_init__(self) -> None:
+        from ..config import check_section
+
+        check_section(FOLLOWER_SECTION, asdict(self))
+
+    @classmethod
+    def from_config(cls, *layers: Mapping | None, **overrides: Any) -> "FollowerSettings":
+        from ..config import settings
+
+        return settings(cls, FOLLOWER_SECTION, *layers, **overrides)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..configurations import Configuration, PortfolioSpec
+from ..configurations import Configuration, FollowerSpec, PortfolioSpec
 from ..io import write_text
 from .render import md_table, tex_escape, tex_table, write_md_csv_tex
 
@@ -27,7 +27,11 @@ def describe(c: Configuration) -> dict[str, str]:
                 "escape tier" if o["escape"] else "paper's filter tiers"]
         if o.get("progress_window"):
             opts.append(f"progress stop {o['progress_window']} steps")
-        s1 = f"Neural policy ({c.s1.teacher.upper()}-taught, {c.s1.stage}; {', '.join(opts)})"
+        if isinstance(c.s1, FollowerSpec):
+            f = c.s1.follower
+            s1 = f"Route follower (no learning; {f['speed']:g} m/s, {f['lookahead']:g} m ahead; {', '.join(opts)})"
+        else:
+            s1 = f"Neural policy ({c.s1.teacher.upper()}-taught, {c.s1.stage}; {', '.join(opts)})"
     if c.s2 is not None:
         one = lambda s: s.name + (f" ({s.settings['solver']})" if s.planner == "mpc" else "")  # noqa: E731
         s2 = (f"portfolio of {', '.join(one(s) for s in c.s2.solvers)}, chosen per instance"
