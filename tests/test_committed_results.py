@@ -26,6 +26,9 @@ from dualmp.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "reports" / "results" / "paper"
 CONFIG = ROOT / "config" / "config.yaml"
+# the merged config the run was made with: its registry is the committed rows' (a
+# configuration added to config/config.yaml since has no committed rows)
+RUN_CONFIG = RUN / "config.json"
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +90,7 @@ def _same_files(built: Path, committed: Path) -> list[str]:
 
 
 def _args(run: dict) -> list[str]:
-    return ["--results-dir", str(RUN), "--families", *run["families"], "--config", str(CONFIG)]
+    return ["--results-dir", str(RUN), "--families", *run["families"], "--config", str(RUN_CONFIG)]
 
 
 def test_tables_rebuild_from_the_committed_results(tmp_path, run):
