@@ -122,10 +122,18 @@ s1:
     replay: 0.6
     epochs: 12
     lr: 3.0e-4
+    patience: 4      # (ours) as s1.train's, for the fine-tune
+    min_delta: 0.0
+    # epoch_size (null): one round, so the epochs do not grow; see `continual`
   train:
-    epochs: 35
+    epochs: 35       # the most; early stopping may end training sooner
     lr: 1.0e-3
     batch_size: 64
+    # (ours) stop after `patience` epochs in a row without a validation loss lower by at
+    # least `min_delta` than the last improvement's; the best-validation checkpoint is
+    # kept (docs/s1.md: to be checked on the probe split). null or 0: every epoch
+    patience: 6
+    min_delta: 0.0
     seed: 7
 
 # Evaluation of every configuration of the registry below on the eval split.
@@ -318,16 +326,24 @@ ablation: [DMP-MPC-paper, DMP-MPC-abl1, DMP-MPC-abl2, DMP-MPC-abl3, DMP-MPC-abl4
 # Continual learning (paper §Continual learning, Table 4): the eval instances
 # shuffled once (seed) in `blocks` blocks; after each, S1 is relabelled in DAgger
 # fashion (`states` per rejected rollout, the start included) and fine-tuned from
-# the previous block's weights for `epochs` at `lr`, bootstrap rows `replay` of
-# each epoch; every stage is run on the probe split.
+# the previous block's weights for at most `epochs` at `lr`, bootstrap rows `replay`
+# of each epoch; every stage is run on the probe split.
 continual:
   blocks: 5
   seed: 11
   states: 4
   include_start: true
   replay: 0.6
+  # (ours, docs/continual.md) every epoch draws epoch_size x the bootstrap rows (all rows
+  # so far when fewer): `replay` of them bootstrap rows, the rest relabels, of which
+  # `replay_old` from the earlier blocks and the others from the newest; null: every
+  # row so far, so the epochs grow block by block
+  epoch_size: 2.0
+  replay_old: 0.5
   epochs: 12
   lr: 1.0e-4
+  patience: 4      # (ours) as s1.train's, for each block's fine-tune
+  min_delta: 0.0
 
 # Metacognitive controller (fields of dualmp.planners.dual.DualSettings).
 dual:

@@ -332,21 +332,14 @@ def cmd_train(a: argparse.Namespace) -> None:
     n_boot = len(demos)
     if a.init:
         # a DAgger round: fine-tune the previous model on bootstrap + every round's relabels
-        from .learning.dagger import DAGGER_COLUMNS, DaggerSettings, mixture
+        from .learning.dagger import DAGGER_COLUMNS, fine_tune_inputs
 
-        dag_cfg = _dagger_section(cfg, a.section)
-        train_cfg.update({k: dag_cfg[k] for k in ("epochs", "lr") if k in dag_cfg})
-        parts = []
-        for i, path in enumerate(a.dagger or []):
-            d = read_table(path, DAGGER_COLUMNS, "DAgger relabel")
-            d["traj_id"] = f"{i}:" + d["traj_id"].astype(str)  # keep the rounds' trajectories apart
-            parts.append(d)
-        dagger = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
-        unknown = sorted(set(dagger["instance_id"]) - set(scenarios))
+        rounds = [read_table(path, DAGGER_COLUMNS, "DAgger relabel") for path in a.dagger or []]
+        unknown = sorted(set().union(*(r["instance_id"] for r in rounds)) - set(scenarios))
         if unknown:
             raise CLIError(f"DAgger relabels refer to instances missing from {' '.join(a.instances)}: {', '.join(unknown[:5])}")
         try:
-            demos = mixture(demos, dagger, DaggerSettings.from_config(dag_cfg).replay)
+            demos, train_cfg = fine_tune_inputs(demos, rounds, _dagger_section(cfg, a.section), train_cfg)
         except ValueError as exc:
             raise CLIError(f"config key '{a.section}': {exc}") from None
     elif a.dagger:

@@ -61,7 +61,7 @@ def test_schema_lists_exactly_the_settings_the_code_takes():
     list the dataclass fields and option keys the steps accept, no more, no fewer."""
     from dataclasses import fields
 
-    from dualmp.learning.dagger import DaggerSettings
+    from dualmp.learning.dagger import FINE_TUNE_KEYS, DaggerSettings
     from dualmp.learning.losses import DEFAULT_WEIGHTS
     from dualmp.learning.model import ModelConfig
     from dualmp.learning.train import DEFAULT_TRAIN_CONFIG
@@ -78,8 +78,9 @@ def test_schema_lists_exactly_the_settings_the_code_takes():
     assert _props("s1", "train", "model") == names(ModelConfig)
     assert _props("s1", "planner") == set(S1_PLANNER_KEYS)
     assert _props("dual") == names(DualSettings)
-    assert names(DaggerSettings) | {"epochs", "lr", "rounds"} == _props("s1", "dagger")
-    assert names(DaggerSettings) | {"epochs", "lr", "blocks", "seed"} == _props("continual")
+    assert names(DaggerSettings) | set(FINE_TUNE_KEYS) | {"rounds"} == _props("s1", "dagger")
+    assert names(DaggerSettings) | set(FINE_TUNE_KEYS) | {"blocks", "seed"} == _props("continual")
+    assert set(FINE_TUNE_KEYS) <= set(DEFAULT_TRAIN_CONFIG)  # a fine-tune's own values of s1.train keys
 
 
 def test_every_object_in_the_schema_is_closed():

@@ -1,6 +1,6 @@
 """DAgger relabelling (learning/dagger.py): which states are relabelled, that
 every relabel is a verified S2 solution from a state S1 really visited, and
-the bootstrap/relabel mixture weights."""
+the bootstrap/relabel mixtures (growing epochs and constant-size ones)."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 from hypothesis import given, strategies as st
 
-from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, block_of, collect, mixture,
-                                    relabel_steps)
+from dualmp.learning.dagger import (DAGGER_COLUMNS, SUMMARY_COLUMNS, DaggerSettings, block_of, collect,
+                                    constant_mixture, fine_tune_inputs, mixture, pooled_rounds, relabel_steps)
 from dualmp.metrics import verify
 from dualmp.planners.cbf import CBFPlanner
 from dualmp.planners.handover import verified_prefix
@@ -42,6 +42,10 @@ def test_settings_reject_bad_values_and_ignore_training_keys():
         DaggerSettings(replay=1.0)
     with pytest.raises(ValueError, match="states"):
         DaggerSettings(states=0)
+    with pytest.raises(ValueError, match="epoch_size"):
+        DaggerSettings(epoch_size=0.0)
+    with pytest.raises(ValueError, match="replay_old"):
+        DaggerSettings(replay_old=1.5)
     s = DaggerSettings.from_config({"rounds": 2, "states": 3, "epochs": 12, "lr": 1e-4, "include_start": False})
     assert (s.states, s.include_start, s.replay) == (3, False, 0.6)
 
@@ -100,3 +104,50 @@ def test_blocks_partition_the_instances(n, blocks, seed):
 def test_block_out_of_range_is_named():
     with pytest.raises(ValueError, match="block 5"):
         block_of(["a", "b"], 5, 5, 0)
+
+
+def _rows(n: int, tag: str) -> pd.DataFrame:
+    return pd.DataFrame({"instance_id": [f"{tag}-{i // 10}" for i in range(n)], "x": np.arange(n, dtype=float),
+                         "traj_id": "dagger0"})
+
+
+def _shares(m: pd.DataFrame) -> dict[str, float]:
+    return {g: round(float(w), 12) for g, w in m.groupby("sample_group")["sample_weight"].sum().items()}
+
+
+def test_constant_mixture_splits_each_epoch_over_the_sources():
+    boot = _rows(200, "B").drop(columns="traj_id")
+    blocks = [_rows(50, "E0"), _rows(30, "E1"), _rows(40, "E2")]
+    m, rows = constant_mixture(boot, blocks, DaggerSettings(replay=0.6, replay_old=0.25, epoch_size=1.5))
+    assert rows == 300 and len(m) == 320
+    assert m["sample_group"].value_counts().to_dict() == {"bootstrap": 200, "earlier": 80, "newest": 40}
+    assert _shares(m) == {"bootstrap": 0.6, "earlier": 0.1, "newest": 0.3}
+    for g, part in m.groupby("sample_group"):
+        assert part["sample_weight"].nunique() == 1  # alike within a source
+    newest = m[m["sample_group"] == "newest"]
+    assert newest["instance_id"].str.startswith("E2").all() and newest["traj_id"].str.startswith("2:").all()
+    assert set(m.loc[m["sample_group"] == "bootstrap", "traj_id"]) == {"boot"}
+
+
+def test_constant_mixture_gives_an_empty_source_s_share_to_the_others():
+    boot = _rows(100, "B").drop(columns="traj_id")
+    s = DaggerSettings(replay=0.6, replay_old=0.5, epoch_size=2.0)
+    first, rows = constant_mixture(boot, [_rows(20, "E0")], s)  # block 0: no earlier relabels
+    assert rows == 200 and _shares(first) == {"bootstrap": 0.6, "newest": 0.4}
+    later, _ = constant_mixture(boot, [_rows(20, "E0"), _rows(0, "E1")], s)  # S1 accepted everywhere
+    assert _shares(later) == {"bootstrap": 0.6, "earlier": 0.4}
+    none, _ = constant_mixture(boot, [], s)
+    assert _shares(none) == {"bootstrap": 1.0} and len(none) == 100
+
+
+def test_fine_tune_inputs_off_is_the_growing_mixture_and_forwards_the_training_keys():
+    boot = _rows(40, "B").drop(columns="traj_id")
+    blocks = [_rows(20, "E0"), _rows(10, "E1")]
+    base = {"epochs": 35, "lr": 1e-3, "patience": 6, "seed": 7}
+    demos, cfg = fine_tune_inputs(boot, blocks, {"replay": 0.6, "epochs": 12, "lr": 1e-4, "states": 4}, base)
+    pd.testing.assert_frame_equal(demos, mixture(boot, pooled_rounds(blocks), 0.6))
+    assert cfg == {"epochs": 12, "lr": 1e-4, "patience": 6, "seed": 7} and base["epochs"] == 35
+    section = {"replay": 0.6, "epoch_size": 2.0, "patience": 0, "min_delta": 0.01}
+    demos, cfg = fine_tune_inputs(boot, blocks, section, base)
+    assert "sample_group" in demos and cfg["max_rows_per_epoch"] == 80
+    assert (cfg["patience"], cfg["min_delta"], cfg["epochs"]) == (0, 0.01, 35)

@@ -139,3 +139,89 @@ def test_log_is_written_as_epochs_finish_and_progress_is_logged(demos, tmp_path,
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("train epoch")]
     assert [ln.split(",")[0] for ln in lines] == ["train epoch 1/3", "train epoch 2/3", "train epoch 3/3"]
     assert all("ETA" in ln and "val_loss" in ln for ln in lines)
+
+
+def _fake_validation(monkeypatch, curve):
+    """Validation losses from a hand-made curve, one per epoch, in place of _evaluate."""
+    import dualmp.learning.train as train
+
+    it = iter(curve)
+    monkeypatch.setattr(train, "_evaluate", lambda *a, **k: {"loss": next(it), **{t: 0.0 for t in TERMS}})
+
+
+def test_early_stopping_ends_on_patience_and_keeps_the_best_epoch(demos, tmp_path, monkeypatch):
+    df, scs = demos
+    curve = [3.0, 2.0, 1.0, 2.5, 2.6, 0.5, 0.4, 0.3]  # the full run's best epoch (8) comes after the stop
+    _fake_validation(monkeypatch, curve)
+    ck = train_model(df, scs, {"epochs": 8, "seed": 5, "patience": 2}, log_csv=tmp_path / "log.csv")
+    info = ck["info"]
+    assert (info["stop_epoch"], info["best_epoch"], info["best_val_loss"]) == (5, 3, 1.0)
+    assert info["stop_reason"].startswith("patience (2 epochs") and "since epoch 3" in info["stop_reason"]
+    log = pd.read_csv(tmp_path / "log.csv", keep_default_na=False)
+    assert log["epoch"].tolist() == [1, 2, 3, 4, 5] and log["val_loss"].tolist() == curve[:5]
+    assert log["stop"].tolist() == [""] * 4 + [info["stop_reason"]]
+    # the kept weights are epoch 3's: those of a run that ends there (training is deterministic)
+    _fake_validation(monkeypatch, curve)
+    ref = train_model(df, scs, {"epochs": 3, "seed": 5})
+    assert ref["info"]["stop_reason"] == "max epochs (3)" and ref["info"]["best_epoch"] == 3
+    for k in ref["state_dict"]:
+        assert torch.equal(ck["state_dict"][k], ref["state_dict"][k]), k
+
+
+def test_early_stopping_on_a_real_validation_curve(demos, tmp_path):
+    from dualmp.learning.epochs import stop_epoch
+
+    df, scs = demos
+    ck = train_model(df, scs, {"epochs": 6, "seed": 2, "lr": 3e-2, "patience": 1}, log_csv=tmp_path / "log.csv")
+    log = pd.read_csv(tmp_path / "log.csv")
+    assert ck["info"]["stop_epoch"] == len(log) == (stop_epoch(log["val_loss"].tolist(), 1) or 6)
+    assert ck["info"]["best_val_loss"] == log["val_loss"].min()
+
+
+def test_grouped_rows_are_drawn_by_exact_quotas_the_same_for_a_seed(demos, monkeypatch):
+    import dualmp.learning.train as train
+    from dualmp.learning.dagger import DaggerSettings, constant_mixture
+    from dualmp.learning.epochs import group_quotas
+
+    df, scs = demos
+    ids = sorted(df.instance_id.unique())
+    relabels = [df[df.instance_id == i].assign(traj_id="dagger0") for i in ids[:2]]
+    mix, rows = constant_mixture(df, relabels, DaggerSettings(epoch_size=0.5, replay_old=0.25))
+    drawn, real = [], train.draw_groups
+
+    def spy(members, quotas, gen):
+        order = real(members, quotas, gen)
+        drawn.append(order)
+        return order
+
+    monkeypatch.setattr(train, "draw_groups", spy)
+    cfg = {"epochs": 2, "seed": 4, "val_fraction": 0.0, "max_rows_per_epoch": rows}
+    a = train_model(mix, scs, cfg)
+    d = prepare_demos(mix, scs, hold=4)
+    q = a["info"]["epoch_rows_by_group"]
+    assert rows == round(0.5 * len(df)) and a["info"]["epoch_rows"] == rows == sum(q.values())
+    assert q == group_quotas({"bootstrap": 0.6, "earlier": 0.4 * 0.25, "newest": 0.4 * 0.75}, rows)
+    for order in drawn:
+        got = pd.Series(d.group[order.numpy()]).value_counts().to_dict()
+        assert got == q  # every epoch, exactly its quota from each source
+    assert not torch.equal(drawn[0], drawn[1])  # a new draw each epoch
+    train_model(mix, scs, cfg)
+    assert all(torch.equal(x, y) for x, y in zip(drawn[:2], drawn[2:]))  # same seed, same rows
+    train_model(mix, scs, {**cfg, "seed": 5})
+    assert not torch.equal(drawn[0], drawn[4])
+
+
+def test_a_group_held_out_for_validation_gives_its_share_to_the_others(demos):
+    from dualmp.learning.dagger import DaggerSettings, constant_mixture
+    from dualmp.learning.train import _epoch_groups
+
+    df, scs = demos
+    newest = df[df.instance_id == df.instance_id.iloc[0]].assign(traj_id="dagger0")
+    mix, rows = constant_mixture(df, [newest.iloc[:0], newest], DaggerSettings(epoch_size=1.0))
+    d = prepare_demos(mix, scs, hold=4)
+    members, quotas = _epoch_groups(d, np.flatnonzero(d.group != "newest"), 100)
+    assert set(members) == {"bootstrap"} and quotas == {"bootstrap": 100}
+    members, quotas = _epoch_groups(d, np.arange(len(d.x)), 100)
+    assert quotas == {"bootstrap": 60, "newest": 40}
+    with pytest.raises(ValueError, match="equal sample_weight"):
+        train_model(mix.assign(sample_weight=np.arange(len(mix)) + 1.0), scs, {"epochs": 1})

@@ -34,22 +34,35 @@ SUMMARY_COLUMNS = ("instance_id", "s1_success", "s1_status", "s1_steps", "relabe
                    "label_rows", "s2_ms", "errors")
 
 
+# the s1.train keys a fine-tuning section (s1.dagger, continual) sets for its own runs
+FINE_TUNE_KEYS = ("epochs", "lr", "patience", "min_delta")
+
+
 @dataclass(frozen=True)
 class DaggerSettings:
     """``states`` relabelled per rejected rollout; ``include_start``: whether the
     start is one of them (on the train split the start's S2 solution is the
     bootstrap demonstration already); ``replay``: the bootstrap share of the
-    training mixture."""
+    training mixture; ``epoch_size``: None, every epoch draws as many rows as
+    there are so far (``mixture``), or a multiple of the bootstrap rows that
+    every epoch draws (``constant_mixture``), of which the relabels of earlier
+    rounds or blocks get the share ``replay_old`` of the relabels' part."""
 
     states: int = 4
     include_start: bool = True
     replay: float = 0.6
+    epoch_size: float | None = None
+    replay_old: float = 0.5
 
     def __post_init__(self) -> None:
         if self.states < 1:
             raise ValueError(f"dagger states must be >= 1, got {self.states}")
         if not 0.0 < self.replay < 1.0:
             raise ValueError(f"dagger replay must be in (0, 1), got {self.replay}")
+        if self.epoch_size is not None and not self.epoch_size > 0:
+            raise ValueError(f"epoch_size must be > 0 or null, got {self.epoch_size}")
+        if not 0.0 <= self.replay_old <= 1.0:
+            raise ValueError(f"replay_old must be in [0, 1], got {self.replay_old}")
 
     @classmethod
     def from_config(cls, section: dict | None) -> "DaggerSettings":
@@ -132,11 +145,23 @@ def collect(s1, teacher, scenarios: list[Scenario], settings: DaggerSettings, bu
     return rows[list(DAGGER_COLUMNS)], pd.DataFrame(summary, columns=list(SUMMARY_COLUMNS))
 
 
+def pooled_rounds(rounds: list[pd.DataFrame]) -> pd.DataFrame:
+    """Every DAgger round's relabels (DAGGER_COLUMNS) in one frame, the round's index
+    prefixed to each ``traj_id`` (``0:dagger3``) so that trajectories of different
+    rounds on one instance stay apart; an empty frame when there are none."""
+    parts = []
+    for i, d in enumerate(rounds):
+        d = d.copy()
+        d["traj_id"] = f"{i}:" + d["traj_id"].astype(str)
+        parts.append(d)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(DAGGER_COLUMNS))
+
+
 def mixture(bootstrap: pd.DataFrame, dagger: pd.DataFrame, replay: float) -> pd.DataFrame:
     """Bootstrap and DAgger rows with ``sample_weight``s giving the bootstrap rows
     the share ``replay`` of every epoch's draw (all of it when there are no
     relabels).  Trajectory ids keep the two apart (``boot`` / ``dagger{k}``;
-    a round prefix is the caller's)."""
+    a round prefix is ``pooled_rounds``')."""
     if not 0.0 < replay < 1.0:
         raise ValueError(f"replay must be in (0, 1), got {replay}")
     b = bootstrap.copy()
@@ -149,6 +174,60 @@ def mixture(bootstrap: pd.DataFrame, dagger: pd.DataFrame, replay: float) -> pd.
     b["sample_weight"] = replay / len(b)
     d["sample_weight"] = (1.0 - replay) / len(d)
     return pd.concat([b, d], ignore_index=True)
+
+
+def constant_mixture(bootstrap: pd.DataFrame, rounds: list[pd.DataFrame],
+                     settings: DaggerSettings) -> tuple[pd.DataFrame, int]:
+    """Bootstrap and relabel rows for epochs of constant size, and that size.
+
+    Every epoch draws ``round(epoch_size x bootstrap rows)`` rows (the same for
+    every round or block of a chain; ``train_model`` takes all rows instead when
+    there are fewer): ``replay`` of them bootstrap rows, the rest relabels, of
+    which ``replay_old`` come from the earlier rounds (``rounds[:-1]``) and the
+    others from the newest (``rounds[-1]``).  An empty source's share goes to the
+    other relabels, or to the bootstrap when there are none.  Each row carries
+    its ``sample_group`` (``bootstrap``, ``earlier``, ``newest``) and a
+    ``sample_weight`` summing to the group's share, which ``train_model`` draws
+    exactly (``epochs.draw_groups``)."""
+    if settings.epoch_size is None:
+        raise ValueError("constant_mixture needs an epoch_size")
+    pooled = pooled_rounds(rounds)
+    n_new = len(rounds[-1]) if rounds else 0
+    parts = {"bootstrap": bootstrap.copy(), "earlier": pooled.iloc[:len(pooled) - n_new].copy(),
+             "newest": pooled.iloc[len(pooled) - n_new:].copy()}
+    if "traj_id" not in parts["bootstrap"]:
+        parts["bootstrap"]["traj_id"] = "boot"
+    relabel = 1.0 - settings.replay
+    shares = {"bootstrap": settings.replay, "earlier": relabel * settings.replay_old,
+              "newest": relabel * (1.0 - settings.replay_old)}
+    if len(parts["earlier"]) == 0:
+        shares["newest"], shares["earlier"] = relabel, 0.0
+    if len(parts["newest"]) == 0:
+        shares["earlier"], shares["newest"] = (relabel if len(parts["earlier"]) else 0.0), 0.0
+    if len(pooled) == 0:
+        shares["bootstrap"] = 1.0
+    frames = []
+    for g, f in parts.items():
+        if len(f):
+            frames.append(f.assign(sample_group=g, sample_weight=shares[g] / len(f)))
+    rows = max(1, int(round(settings.epoch_size * len(bootstrap))))
+    return pd.concat(frames, ignore_index=True), rows
+
+
+def fine_tune_inputs(bootstrap: pd.DataFrame, rounds: list[pd.DataFrame], section: dict,
+                     train_cfg: dict) -> tuple[pd.DataFrame, dict]:
+    """The demonstrations and training options of a fine-tune (a DAgger round on
+    the train split, a continual-learning block): the section's ``FINE_TUNE_KEYS``
+    over ``train_cfg`` (s1.train), and the bootstrap rows mixed with every round's
+    relabels so far, as ``mixture`` or, with an ``epoch_size``, ``constant_mixture``
+    (which sets ``max_rows_per_epoch``).  ValueError: a bad setting."""
+    settings = DaggerSettings.from_config(section)
+    cfg = dict(train_cfg)
+    cfg.update({k: section[k] for k in FINE_TUNE_KEYS if k in section})
+    if settings.epoch_size is None:
+        return mixture(bootstrap, pooled_rounds(rounds), settings.replay), cfg
+    demos, cfg["max_rows_per_epoch"] = constant_mixture(bootstrap, rounds, settings)
+    return demos, cfg
 
 
 def block_of(ids: list[str], block: int, blocks: int, seed: int) -> list[str]:

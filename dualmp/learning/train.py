@@ -3,7 +3,11 @@
 Paper §Training Protocol and Appendix: AdamW, weight decay 1e-5, batch 64,
 10 % validation split by instance, gradient clipping 5.0, Huber δ = 1, 35
 epochs base (12 per continual-learning block), an 8-step differentiable
-rollout every 8 supervised batches, best-validation checkpoint.
+rollout every 8 supervised batches, best-validation checkpoint.  Ours:
+``patience`` ends training once the validation loss has not improved for that
+many epochs (``epochs.stop_epoch``; ``epochs`` stays the maximum), and rows
+with a ``sample_group`` are drawn by exact per-group quotas
+(``epochs.draw_groups``; the constant-size fine-tuning epochs).
 
 Learning rate: the appendix lists 1e-4 for all S1 training.  We use 1e-3 for
 the base model (``DEFAULT_TRAIN_CONFIG``): 35 epochs over ~4k rows (LS) are
@@ -38,6 +42,7 @@ import torch
 from ..io import CorruptFileError, atomic_path
 from ..scenario import Scenario
 from .demos import DEMO_COLUMNS
+from .epochs import draw_groups, group_quotas, improving_epochs, stop_epoch
 from .features import CONTEXT_LEN, compute_features, history_windows, situation_grid, static_dynamics, to_local
 from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, apply_policy, policy_rollout,
                      rollout_terms, supervised_terms, weighted_sum)
@@ -63,6 +68,8 @@ DEFAULT_TRAIN_CONFIG: dict = {
     "obs_margin": 0.2,
     "max_val_rollouts": 512,
     "max_rows_per_epoch": None,  # None: every training row once per epoch; N: a random N-row subset
+    "patience": None,  # None / 0: every epoch; k: stop after k epochs without a validation improvement
+    "min_delta": 0.0,  # the validation improvement that resets the patience count (0: any decrease)
     "seed": 7,
     "weights": dict(DEFAULT_WEIGHTS),
     "model": {},
@@ -104,6 +111,7 @@ class DemoTensors:
     step: np.ndarray  # (N,)
     weight: np.ndarray  # (N,) sampling weight
     instance: np.ndarray  # (N,) instance_id
+    group: np.ndarray | None  # (N,) sampling group (epochs.draw_groups), None: one weighted draw
     sit: torch.Tensor  # (S, G*G)
     rects: torch.Tensor  # (S, Mmax, 4)
     rect_valid: torch.Tensor  # (S, Mmax)
@@ -156,6 +164,8 @@ def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: 
         parts["traj"].append(np.full(len(g), ti))
         parts["step"].append(steps)
         parts["w"].append(g["sample_weight"].to_numpy(float) if "sample_weight" in g else np.ones(len(g)))
+        if "sample_group" in g:
+            parts.setdefault("group", []).append(g["sample_group"].astype(str).to_numpy(object))
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     scs = [scenarios[k] for k in scen_ids]
     si = cat["scen"]
@@ -176,7 +186,7 @@ def prepare_demos(demos_df: pd.DataFrame, scenarios: dict[str, Scenario], hold: 
         goal=f32(goal[si]), coef=f32(coef[si]), static=f32(static[si]),
         dt=f32(dt[si])[:, None], u_max=f32(um[si])[:, None], radius=f32(rad[si])[:, None],
         scen=torch.as_tensor(si, dtype=torch.long), traj=cat["traj"], step=cat["step"], weight=cat["w"],
-        instance=inst, sit=f32(np.stack([situation_grid(s) for s in scs])), rects=f32(rects),
+        instance=inst, group=cat.get("group"), sit=f32(np.stack([situation_grid(s) for s in scs])), rects=f32(rects),
         rect_valid=torch.as_tensor(valid),
     )
 
@@ -309,7 +319,10 @@ def train_model(
     init: dict | str | Path | None = None,
 ) -> dict:
     """Train (or, with ``init``, fine-tune) the S1 policy; returns a checkpoint dict
-    holding the best-validation weights (the last epoch's without validation rows).
+    holding the best-validation weights (the last epoch's without validation rows,
+    where ``patience`` has nothing to stop on).  ``info`` says at which epoch
+    training ended and why (``stop_epoch``, ``stop_reason``), as does the log's
+    last row (``stop``).
 
     With ``init`` the model config and normalisation statistics come from the
     warm start, so a fine-tuned policy lives in the same normalised space.
@@ -357,10 +370,16 @@ def train_model(
     n_batches = 0
     cap = cfg["max_rows_per_epoch"]
     n_epoch = len(tr_rows) if cap is None else max(1, min(len(tr_rows), int(cap)))
+    groups = _epoch_groups(d, tr_rows, n_epoch)
+    patience = int(cfg["patience"] or 0) if len(va_rows) else 0  # no validation rows: nothing to stop on
+    val_curve: list[float] = []
+    stop = f"max epochs ({int(cfg['epochs'])})"
     progress = Progress(int(cfg["epochs"]), "train epoch")
     for epoch in range(1, int(cfg["epochs"]) + 1):
         t_ep = time.perf_counter()
-        if weighted:
+        if groups is not None:
+            order = draw_groups(groups[0], groups[1], gen)
+        elif weighted:
             order = tr_rows_t[torch.multinomial(w, n_epoch, replacement=True, generator=gen)]
         else:
             order = tr_rows_t[torch.randperm(len(tr_rows), generator=gen)[:n_epoch]]
@@ -397,9 +416,19 @@ def train_model(
         log_rows.append(row)
         if score < best["loss"]:
             best = {"loss": score, "epoch": epoch, "state": copy.deepcopy(model.state_dict())}
+        val_curve.append(row["val_loss"])
+        stopped = stop_epoch(val_curve, patience, float(cfg["min_delta"])) == epoch
+        if stopped:
+            last = max(improving_epochs(val_curve, float(cfg["min_delta"])), default=0)
+            stop = (f"patience ({patience} epochs without a val_loss decrease of at least "
+                    f"{float(cfg['min_delta']):g} since epoch {last})")
+        if stopped or epoch == int(cfg["epochs"]):
+            row["stop"] = stop
         if log_csv is not None:  # as epochs finish, so a running job's curve can be watched
             write_log(log_rows, log_csv)
         progress.step(f"loss {row['loss']:.4g}, val_loss {row['val_loss']:.4g}")
+        if stopped:
+            break
     model.load_state_dict(best["state"])
     seconds = time.perf_counter() - t_start
     info = {
@@ -409,6 +438,9 @@ def train_model(
         "train_instances": int(len(set(d.instance[tr_rows].tolist()))),
         "val_instances": int(len(set(d.instance[va_rows].tolist()))),
         "train_seconds": float(seconds),
+        "stop_epoch": int(len(log_rows)), "stop_reason": stop,
+        "epoch_rows": int(n_epoch),
+        "epoch_rows_by_group": dict(groups[1]) if groups is not None else None,
         "warm_start": init_ckpt is not None,
         # training rows per family: a generalist pools several (tests/test_generalisation.py)
         "train_rows_by_family": {str(k): int(v) for k, v in pd.Series(
@@ -419,14 +451,37 @@ def train_model(
     return make_checkpoint(model, cfg, info, ood=fit_profile(trained_on))
 
 
+def _epoch_groups(d: DemoTensors, tr_rows: np.ndarray, n_epoch: int) -> tuple[dict, dict] | None:
+    """(training rows of each group, rows an epoch draws from each) for demonstrations
+    with a ``sample_group``; None without one (one weighted or uniform draw).
+
+    A group's share is the ``sample_weight`` summed over all its rows, so that the
+    validation hold-out does not move the shares; a group left with no training
+    rows gives its share to the others in proportion.  Within a group the rows
+    are drawn alike, so their weights must be equal."""
+    if d.group is None:
+        return None
+    names = sorted(set(d.group.tolist()))
+    shares, members = {}, {}
+    for g in names:
+        in_g = d.group == g
+        if not np.allclose(d.weight[in_g], d.weight[in_g][0]):
+            raise ValueError(f"sample group {g!r}: the rows of a group must have equal sample_weight")
+        rows = tr_rows[in_g[tr_rows]]
+        if len(rows):
+            shares[g], members[g] = float(d.weight[in_g].sum()), torch.as_tensor(rows, dtype=torch.long)
+    return members, group_quotas(shares, n_epoch)
+
+
 def write_log(rows: list[dict], path: str | Path) -> None:
-    """The per-epoch CSV, written atomically (a killed job leaves no half log)."""
-    cols = ["epoch", "loss", *TERMS, "val_loss", *[f"val_{k}" for k in TERMS], "lr", "seconds"]
+    """The per-epoch CSV, written atomically (a killed job leaves no half log);
+    ``stop`` is empty but on the last epoch, where it says why training ended."""
+    cols = ["epoch", "loss", *TERMS, "val_loss", *[f"val_{k}" for k in TERMS], "lr", "seconds", "stop"]
     with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         wr.writeheader()
         for r in rows:
-            wr.writerow({c: r.get(c, math.nan) for c in cols})
+            wr.writerow({c: r.get(c, "" if c == "stop" else math.nan) for c in cols})
 
 
 # ---------------------------------------------------------------- checkpoints

@@ -36,6 +36,32 @@ definitions:
     minItems: 2
     maxItems: 2
   goal_tol: {type: number, exclusiveMinimum: 0}
+  # (ours) early stopping of S1 training (dualmp.learning.epochs.stop_epoch)
+  patience:
+    type: [integer, "null"]
+    minimum: 0
+    description: >-
+      stop training after this many epochs in a row without a validation improvement
+      of at least min_delta; `epochs` stays the maximum and the best-validation
+      checkpoint is kept; null or 0: every epoch
+  min_delta:
+    type: number
+    minimum: 0
+    description: "the validation-loss decrease that counts as an improvement for patience (0: any decrease)"
+  # (ours) constant-size fine-tuning epochs (dualmp.learning.dagger.constant_mixture)
+  epoch_size:
+    type: [number, "null"]
+    exclusiveMinimum: 0
+    description: >-
+      rows every fine-tuning epoch draws, as a multiple of the bootstrap rows: the
+      newest round's (block's) relabels, a replay sample of the earlier ones' and of
+      the bootstrap rows; null: as many rows as there are so far, so the epochs grow
+      round by round
+  replay_old:
+    type: number
+    minimum: 0
+    maximum: 1
+    description: "with epoch_size: the earlier rounds' (blocks') share of the relabel rows an epoch draws; the rest are the newest's"
   regimes:
     type: array
     minItems: 1
@@ -290,8 +316,12 @@ properties:
           states: {type: integer, minimum: 1}
           include_start: {type: boolean}
           replay: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          epoch_size: {$ref: "#/definitions/epoch_size"}
+          replay_old: {$ref: "#/definitions/replay_old"}
           epochs: {type: integer, minimum: 1}
           lr: {type: number, exclusiveMinimum: 0}
+          patience: {$ref: "#/definitions/patience"}
+          min_delta: {$ref: "#/definitions/min_delta"}
       train:
         type: object
         additionalProperties: false
@@ -310,6 +340,8 @@ properties:
           obs_margin: {type: number, minimum: 0}
           max_val_rollouts: {type: integer, minimum: 0}
           max_rows_per_epoch: {type: [integer, "null"], minimum: 1}
+          patience: {$ref: "#/definitions/patience"}
+          min_delta: {$ref: "#/definitions/min_delta"}
           seed: {type: integer, minimum: 0}
           weights:
             type: object
@@ -356,8 +388,12 @@ properties:
       states: {type: integer, minimum: 1}
       include_start: {type: boolean}
       replay: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      epoch_size: {$ref: "#/definitions/epoch_size"}
+      replay_old: {$ref: "#/definitions/replay_old"}
       epochs: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
+      patience: {$ref: "#/definitions/patience"}
+      min_delta: {$ref: "#/definitions/min_delta"}
   evaluate:
     type: object
     additionalProperties: false
