@@ -7,7 +7,11 @@ demonstration trajectory (one row per state–control pair, ``traj_id``
 ``dagger{k}``).  Training then mixes the fixed bootstrap demonstrations with
 the relabels (``replay`` = the bootstrap share of the rows an epoch draws),
 so the policy learns corrective actions on its own state distribution without
-drifting toward the failure-biased recovery set.
+drifting toward the failure-biased recovery set.  An epoch draws as many rows
+as there are so far (``mixture``) or, with ``epoch_size`` (ours), a constant
+number: the newest round's relabels and replay samples of the earlier rounds'
+and of the bootstrap rows (``constant_mixture``), so that the epochs of later
+continual-learning blocks do not grow with every block.
 
 The states come from the strictly verified prefix of the rollout only: a
 state inside an obstacle is no place to start a demonstration.

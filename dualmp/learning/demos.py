@@ -4,8 +4,10 @@
 instance_id, family, teacher, step (0..T-1), x, y (state at that step),
 ux, uy (control applied at that step), x_next, y_next.  An optional
 ``traj_id`` column separates several trajectories of one instance (DAgger
-relabels), and an optional ``sample_weight`` column weights rows when an
-epoch is drawn (bootstrap/DAgger mixing).
+relabels), an optional ``sample_weight`` column weights rows when an
+epoch is drawn (bootstrap/DAgger mixing), and an optional ``sample_group``
+column gives each group its exact share of every epoch (constant-size
+continual-learning epochs).
 
 ``PursuitTeacher`` is a small honest teacher (pure pursuit on the guidance
 route with drift compensation) for tests and development when the CBF/MPC
