@@ -334,8 +334,8 @@ continual:
   states: 4
   include_start: true
   replay: 0.6
-  # (ours, docs/continual.md) every epoch draws epoch_size x the bootstrap rows (all rows
-  # so far when fewer): `replay` of them bootstrap rows, the rest relabels, of which
+  # (ours, docs/continual.md) every epoch draws epoch_size x the bootstrap rows (as many as
+  # the rows so far when they are fewer): `replay` of them bootstrap rows, the rest relabels, of which
   # `replay_old` from the earlier blocks and the others from the newest; null: every
   # row so far, so the epochs grow block by block
   epoch_size: 2.0

@@ -185,8 +185,8 @@ def constant_mixture(bootstrap: pd.DataFrame, rounds: list[pd.DataFrame],
     """Bootstrap and relabel rows for epochs of constant size, and that size.
 
     Every epoch draws ``round(epoch_size x bootstrap rows)`` rows (the same for
-    every round or block of a chain; ``train_model`` takes all rows instead when
-    there are fewer): ``replay`` of them bootstrap rows, the rest relabels, of
+    every round or block of a chain; ``train_model`` draws as many as there are
+    training rows when they are fewer): ``replay`` of them bootstrap rows, the rest relabels, of
     which ``replay_old`` come from the earlier rounds (``rounds[:-1]``) and the
     others from the newest (``rounds[-1]``).  An empty source's share goes to the
     other relabels, or to the bootstrap when there are none.  Each row carries

@@ -25,8 +25,8 @@ def improving_epochs(val_losses: Sequence[float], min_delta: float = 0.0) -> lis
     """The epochs (1-based) that improved on the validation curve: whose loss is
     below the reference by at least ``min_delta`` (and below it at all, so that
     ``min_delta`` 0 asks for a decrease).  The reference is the loss of the last
-    improving epoch; the first finite loss improves on nothing.  A NaN loss
-    never improves."""
+    improving epoch, so the first finite loss always improves.  A NaN loss
+    never does."""
     ref, out = math.inf, []
     for epoch, v in enumerate(val_losses, 1):
         v = float(v)
