@@ -100,7 +100,7 @@ def cmd_portfolio(a: argparse.Namespace) -> None:
     """The portfolio MC's model table: train-split features and each solver's outcome."""
     import pandas as pd
 
-    from ..portfolio import fit_table
+    from ..portfolio_model import fit_table
     from ..scenario import read_instances, read_table
 
     cfg = load_config(a.config)
