@@ -22,6 +22,8 @@ RESULT_COLUMNS = (
     "escalated", "runtime_ms", "cpu_ms", "s1_ms", "s2_ms", "quality", "eta_path", "eta_smooth", "eta_clear",
     "quality_authors", "eta_clear_authors", "path_length", "min_clearance", "final_goal_error", "steps", "correctness", "confidence",
     "difficulty", "status", "error",
+    # the MC's decision path (dual rows; single planners fill them as their one system)
+    "s1_steps", "s2_steps", "repairs", "polished", "s1_status", "below_quality",
 )
 TRAJECTORY_COLUMNS = ("instance_id", "planner", "source", "x", "y", "ux", "uy")
 
@@ -50,15 +52,19 @@ def result_row(sc: Scenario, ro: Rollout, planner: str, config_hash: str = "", d
         "s2_ms": 0.0 if is_s1 else 1e3 * ro.wall_time_s,
         "confidence": float(ro.confidence),
         "difficulty": float(sc.difficulty),
+        "s1_steps": int(ro.steps) if is_s1 else 0, "s2_steps": 0 if is_s1 else int(ro.steps),
+        "repairs": 0, "polished": False, "s1_status": ro.status if is_s1 else "", "below_quality": False,
     }
     out = ro.outcome
     if out is not None:
         row.update(escalated=bool(out.escalated), s1_ms=float(out.s1_ms), s2_ms=float(out.s2_ms),
-                   runtime_ms=float(out.runtime_ms), confidence=float(out.s1_confidence))
+                   runtime_ms=float(out.runtime_ms), confidence=float(out.s1_confidence),
+                   s1_steps=int(out.s1_steps), s2_steps=int(out.s2_steps), repairs=int(out.repairs),
+                   polished=bool(out.polished), s1_status=str(out.s1_status), below_quality=bool(out.below_quality))
         if out.note:
             row["error"] = "; ".join(v for v in (row["error"], out.note) if v)
     elif dual:
-        row.update(s1_ms=math.nan, s2_ms=math.nan, confidence=math.nan)
+        row.update(s1_ms=math.nan, s2_ms=math.nan, confidence=math.nan, s1_steps=0, s2_steps=0, s1_status="")
     return {k: row[k] for k in RESULT_COLUMNS}
 
 

@@ -77,6 +77,9 @@ def test_verified_s1_is_accepted_without_calling_s2():
     assert row["success"] and row["solved_by"] == "S1" and not row["escalated"]
     assert row["runtime_ms"] == row["s1_ms"] > 0 and row["s2_ms"] == 0.0
     assert row["confidence"] == 0.9 and row["correctness"] == 1.0
+    # the decision path: S1 drove every step, no repair, no polish, S1's rollout reached
+    assert (row["s1_steps"], row["s2_steps"], row["repairs"], row["polished"]) == (len(AROUND) - 1, 0, 0, False)
+    assert row["s1_status"] == "reached" and not row["below_quality"]
 
 
 def test_a_status_claim_is_not_verification():
@@ -103,6 +106,8 @@ def test_rejected_s1_escalates_and_runtime_is_s1_plus_s2():
     assert row["runtime_ms"] == pytest.approx(row["s1_ms"] + row["s2_ms"], abs=1e-9)
     assert ro.wall_time_s == pytest.approx(row["runtime_ms"] / 1e3)
     assert row["confidence"] == 0.42  # the S1 proposal's, which the MC judged
+    assert row["s1_status"] == "collided"  # why S1 was rejected
+    assert row["s2_steps"] == len(AROUND) - 1 == row["steps"] and row["s1_steps"] == 0  # S2 solved from the start
 
 
 def test_failed_s2_falls_back_to_the_more_correct_s1_proposal():
