@@ -120,6 +120,16 @@ def cmd_qcomponents(a: argparse.Namespace) -> None:
     _registry_report(build_qcomponents, a)
 
 
+def cmd_compare(a: argparse.Namespace) -> None:
+    """Two runs' Parquet files, equal but for their timings; exit 2 listing what differs."""
+    from ..compare import differences
+
+    diff = differences(a.a, a.b)
+    if diff:
+        raise CLIError(f"{len(diff)} difference(s) between {a.a} and {a.b}:\n  " + "\n  ".join(diff[:50]))
+    _log(f"{a.a} and {a.b}: every Parquet file equal in its non-timing columns")
+
+
 def cmd_compute(a: argparse.Namespace) -> None:
     from ..reports.compute import build_compute
 
@@ -210,6 +220,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--planners", nargs="+", required=True, help="configurations to list, in row order")
     s.add_argument("--out", default="reports/tables", help="directory of the table files (default reports/tables)")
     s.set_defaults(func=cmd_compute)
+
+    s = sub.add_parser("compare", help="two runs' Parquet files (e.g. two data/ trees), equal but for their timings")
+    s.add_argument("a", help="a directory (searched recursively for .parquet files)")
+    s.add_argument("b", help="the other directory")
+    s.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("hyper", help="hyperparameter tables from the config and the S1 checkpoints")
     s.add_argument("--config", nargs="+", required=True, help=CONFIG_HELP)

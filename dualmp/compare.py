@@ -1,0 +1,50 @@
+"""Two runs' files, compared in everything but their timings.
+
+The same config and seeds must give identical instance files, models and
+non-timing results; this is the check: every Parquet file under one directory
+against its namesake under the other, column by column, with the timing columns
+left out and the measured times inside messages masked (the MC's note quotes
+its remaining budget).  Used to show that a change of structure changed no
+result, and that a resumed run equals an uninterrupted one.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pandas as pd
+
+TIMING_COLUMNS = ("runtime_ms", "cpu_ms", "s1_ms", "s2_ms", "wall_s", "train_seconds", "seconds")
+_MEASURED = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)? ?(?:ms|s)\b")
+
+
+def _comparable(df: pd.DataFrame) -> pd.DataFrame:
+    df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
+    for c in df.columns:
+        if len(df) and df[c].map(lambda v: isinstance(v, str)).all():
+            df[c] = df[c].map(lambda v: _MEASURED.sub("<time>", v))
+    return df.reset_index(drop=True)
+
+
+def differences(a: str | Path, b: str | Path) -> list[str]:
+    """One line per difference between the Parquet files of trees ``a`` and ``b`` (empty: equal)."""
+    a, b = Path(a), Path(b)
+    files_a = {p.relative_to(a) for p in a.rglob("*.parquet")}
+    files_b = {p.relative_to(b) for p in b.rglob("*.parquet")}
+    out = [f"only in {a}: {p}" for p in sorted(files_a - files_b)]
+    out += [f"only in {b}: {p}" for p in sorted(files_b - files_a)]
+    for rel in sorted(files_a & files_b):
+        x, y = (_comparable(pd.read_parquet(root / rel)) for root in (a, b))
+        if list(x.columns) != list(y.columns):
+            out.append(f"{rel}: columns differ: {sorted(set(x.columns) ^ set(y.columns))}")
+            continue
+        if len(x) != len(y):
+            out.append(f"{rel}: {len(x)} rows against {len(y)}")
+            continue
+        for c in x.columns:
+            same = x[c].apply(repr).to_numpy() == y[c].apply(repr).to_numpy()
+            if not same.all():
+                i = int((~same).argmax())
+                out.append(f"{rel}: column {c} differs in {int((~same).sum())} rows, first row {i}: "
+                           f"{x[c].iloc[i]!r} against {y[c].iloc[i]!r}")
+    return out
