@@ -41,3 +41,27 @@ def test_bench_s2_on_the_probe_split(tmp_path, test_cfg):
     with pytest.raises(InstanceFileError, match="DC/probe.parquet does not exist"):  # before LS is solved
         bench_s2(tmp_path, [fam, "DC"], 1, test_cfg, ["CBF"], 30.0, log=said.append, split="probe")
     assert said == []
+
+
+def test_bench_paired_and_s1_step_on_the_probe_split(tmp_path, test_cfg):
+    """The paired harness writes one row per instance with all three runs; the S1 step
+    cost reports CPU per control step of an S1 configuration."""
+    from types import SimpleNamespace
+
+    from dualmp.bench.paired_timing import run_paired
+    from dualmp.bench.s1_step_cost import run_s1_step
+
+    fam = "LS"
+    write_instances(generate_split(fam, "probe", test_cfg)[:2], tmp_path / fam / "probe.parquet")
+    a = SimpleNamespace(variants=["DMP-CBF-RF"], families=[fam], split="probe", n=2, instances_dir=tmp_path,
+                        timeout=30.0, models_dir=str(tmp_path / "models"), out=tmp_path / "paired.md")
+    df = run_paired(a, test_cfg, log=lambda *_: None)
+    assert list(df.instance_id) == [f"{fam}-probe-0000", f"{fam}-probe-0001"] and set(df.s2) == {"CBF"}
+    assert (df[["arm_cpu_ms", "s2_cpu_ms", "repeat_cpu_ms"]] > 0).all().all()
+    assert "| LS | 2 |" in a.out.read_text()
+    a.variants, a.out = ["RF"], tmp_path / "step.md"
+    steps = run_s1_step(a, test_cfg, log=lambda *_: None)
+    assert list(steps.variant) == ["RF", "RF"] and (steps.steps > 0).all()
+    assert "| RF | LS | 2 |" in a.out.read_text()
+    with pytest.raises(ValueError, match="not S1 configurations"):
+        run_s1_step(SimpleNamespace(**{**vars(a), "variants": ["CBF"]}), test_cfg)

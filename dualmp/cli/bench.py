@@ -55,6 +55,15 @@ def cmd_bench(a: argparse.Namespace) -> None:
             run_paired(a, cfg, log=_log)
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
+    elif a.what == "s1-step":
+        from ..bench.s1_step_cost import run_s1_step
+
+        if a.variants == BENCH_S2_VARIANTS:
+            a.variants = None  # the route follower
+        try:
+            run_s1_step(a, cfg, log=_log)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(str(exc)) from None
     elif a.what == "quality":
         from ..bench.quality_runtime import DEFAULT_VARIANTS, run_quality
 
@@ -65,7 +74,7 @@ def cmd_bench(a: argparse.Namespace) -> None:
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "handover", "robust", "quality", "ood", "paired"], help="which benchmark")
+    s.add_argument("what", choices=["s2", "s1", "s1-step", "handover", "robust", "quality", "ood", "paired"], help="which benchmark")
     s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
@@ -75,7 +84,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--variants", nargs="+", default=BENCH_S2_VARIANTS,
                    help="s2: CBF[-barrier] and MPC[-solver] variants, e.g. CBF-superellipse MPC-ipopt; handover: JSON `dual` overrides, e.g. '{\"progress_window\": 40}'; "
                         "quality: registry names, optionally NAME+{json} with MC settings and an \"s1\" object; "
-                        "paired: dual configurations, each timed against its S2 alone (default: every dual arm)")
+                        "paired: dual configurations, each timed against its S2 alone (default: every dual arm); "
+                        "s1-step: S1 configurations (default RF)")
     s.add_argument("--split", help="s1, s2: the split (default eval); handover, quality, ood, paired: the split to tune on (default probe)")
     s.add_argument("--capture-radii", type=float, nargs="+", help="s1: terminal-capture radii (m) to compare")
     s.add_argument("--teachers", nargs="+", choices=["cbf", "mpc"], help="s1, ood: the teachers' models to run (default both)")

@@ -1,0 +1,56 @@
+"""`dualmp bench s1-step`: what a System-1 costs per control step, over the families.
+
+An S1 configuration of the registry (NN-type with its checkpoint, or the route
+follower) on the first N instances of a split per family, one thread: CPU time
+of the whole call (the per-query preparation: situation grid, guidance route;
+the features, the network, the filter, the stall rules and the final exact
+verification) over the control steps it executed, pooled per family, with the
+median of the per-instance values beside it and the mean per query.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..configurations import registry
+from ..reports.render import md_table
+from ..scenario import read_instances
+from .measure import bench_rows, write_report
+
+
+def run_s1_step(a, cfg: dict, log=print) -> pd.DataFrame:
+    reg = registry(cfg)
+    names = a.variants or ["RF"]
+    bad = [n for n in names if n not in reg or reg[n].kind != "S1"]
+    if bad:
+        raise ValueError(f"not S1 configurations of the registry: {', '.join(bad)}")
+    families = a.families or list(cfg["families"])
+    split = a.split or "probe"
+    rows = []
+    for fam in families:
+        scs = read_instances(Path(a.instances_dir) / fam / f"{split}.parquet")[: a.n]
+        for name in names:
+            conf = reg[name]
+            model = conf.model_path(fam, a.models_dir)
+            if model is not None and not Path(model).is_file():
+                log(f"{name} on {fam}: no checkpoint {model}, skipped")
+                continue
+            rows += bench_rows(conf.build(model), scs, fam, name, a.timeout)
+    df = pd.DataFrame(rows)
+    table = []
+    for (name, fam), g in df.groupby(["variant", "family"], sort=False):
+        moved = g[g.steps > 0]
+        table.append([name, fam, str(len(g)), f"{100 * g.success.mean():.0f}",
+                      f"{1e3 * moved.cpu_ms.sum() / moved.steps.sum():.0f}",
+                      f"{1e3 * np.median(moved.cpu_ms / moved.steps):.0f}", f"{g.cpu_ms.mean():.1f}"])
+        log(f"{name} {fam}: {table[-1][4]} us of CPU per step")
+    lines = ["# S1 cost per control step", "",
+             f"First {a.n} {split} instances per family, one thread; CPU time of the whole planning call "
+             "(preparation, features, network, filter, verification) over the steps executed "
+             "(`dualmp bench s1-step`).", "",
+             md_table(["S1", "family", "n", "success %", "CPU µs per step (pooled)", "median µs per step",
+                       "mean CPU ms per query"], table)]
+    write_report(lines, df, Path(a.out), "Config", {"families": families, "split": split, "n": a.n})
+    return df
