@@ -193,8 +193,12 @@ class SafetyFilter:
             out.append(sqrt(qx * qx + qy * qy))
         return out
 
-    def admissible(self, x: np.ndarray, xn: np.ndarray, dx: np.ndarray | None = None) -> np.ndarray:
-        """(K,) boolean for segments x → xn[k]; dx = point_dist(x[None]) if known."""
+    def admissible(self, x: np.ndarray, xn: np.ndarray, dx: np.ndarray | None = None,
+                   need: float | None = None) -> np.ndarray:
+        """(K,) boolean for segments x → xn[k]: end state in the workspace and exact
+        distance at least ``need`` (default r_body + 1e-9) from every rectangle;
+        dx = point_dist(x[None]) if known."""
+        need = self.need if need is None else float(need)
         xmin, xmax, ymin, ymax = self.bounds  # geometry.in_bounds, inlined
         px, py = xn[:, 0], xn[:, 1]
         ok = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
@@ -205,10 +209,10 @@ class SafetyFilter:
         dv = xn - x[None]
         L = np.sqrt(np.square(dv).sum(axis=1))  # = np.linalg.norm(dv, axis=1), without its dispatch
         # 1-Lipschitz bound: dist(segment, R) >= (d(a) + d(b) - L) / 2
-        close = ((da + db - L[:, None]) * 0.5 < self.need) & ok[:, None]  # (K, M): pairs needing the exact test
+        close = ((da + db - L[:, None]) * 0.5 < need) & ok[:, None]  # (K, M): pairs needing the exact test
         ks, ms = np.nonzero(close)
         if len(ks) <= 16:  # a few pairs: scalar tests (on lists: numpy item access is slow)
-            need, rects, okl, xl = self.need, self.rect_list, ok.tolist(), xn.tolist()
+            rects, okl, xl = self.rect_list, ok.tolist(), xn.tolist()
             ax, ay = float(x[0]), float(x[1])
             for k, m in zip(ks.tolist(), ms.tolist()):
                 if okl[k] and segment_hits(ax, ay, xl[k][0], xl[k][1], rects[m], need):
@@ -218,7 +222,7 @@ class SafetyFilter:
             k = np.flatnonzero(close.any(axis=1))
             cols = np.flatnonzero(close[k].any(axis=0))
             # = segment_rect_distance(...).min(axis=1) >= need, exactly (geometry's far-pair pruning)
-            ok[k] = segments_clear_of_rects(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols], self.need)
+            ok[k] = segments_clear_of_rects(np.repeat(x[None], len(k), 0), xn[k], self.rects[cols], need)
         return ok
 
     def _tier(self, i: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -282,11 +286,14 @@ class SafetyFilter:
         g0 = float(np.min(dx)) - self.sc.body_radius - 1e-6 if len(self.rects) else math.inf
         return self.need + min(self.comfort, max(g0, 0.0))
 
-    def comfortable(self, x: np.ndarray, xn: np.ndarray, need: float) -> np.ndarray:
-        """(K,) boolean: segment x -> xn[k] keeps exact distance >= need from every rectangle."""
+    def comfortable(self, x: np.ndarray, xn: np.ndarray, need: float, dx: np.ndarray | None = None) -> np.ndarray:
+        """(K,) boolean: segment x -> xn[k] keeps exact distance >= need from every rectangle
+        (for end states inside the workspace: the candidates ``admissible`` passed).  The
+        same test as ``admissible`` with a larger distance: the 1-Lipschitz bound clears far
+        pairs, the exact test runs on the near ones."""
         if len(self.rects) == 0 or len(xn) == 0:
             return np.ones(len(xn), dtype=bool)
-        return segments_clear_of_rects(np.repeat(x[None], len(xn), 0), xn, self.rects, need)
+        return self.admissible(x, xn, dx, need)
 
     def choose_comfortable(self, x: np.ndarray, u: np.ndarray, next_state, proposal_ok: bool,
                            dx: np.ndarray | None = None) -> np.ndarray | None:
@@ -313,7 +320,7 @@ class SafetyFilter:
             xn = next_state(x, t)
             idx = np.flatnonzero(self.admissible(x, xn, dx))
             if len(idx):
-                idx = idx[self.comfortable(x, xn[idx], need)]
+                idx = idx[self.comfortable(x, xn[idx], need, dx)]
             if len(idx):
                 ta, xa = t[idx], xn[idx]
                 k = np.sqrt(np.square(ta - u[None]).sum(axis=1))
