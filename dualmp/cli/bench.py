@@ -10,71 +10,47 @@ from .common import CONFIG_HELP, CLIError, _log, load_config
 BENCH_S2_VARIANTS = ["CBF", "MPC-fatrop", "MPC-ipopt", "MPC-sqp_rti"]
 
 
+# target -> (module of dualmp/bench, its run function, whether --variants' default (the S2
+# solver list) stands for the target's own default, whether a ValueError or a missing
+# file is the user's error, reported in one line)
+TARGETS = {
+    "s2": ("s2_solvers", "run_s2", False, True),
+    "s1": ("s1_models", "run_s1", False, False),
+    "s1-step": ("s1_step_cost", "run_s1_step", True, True),
+    "handover": ("handover_sweep", "run_handover", True, False),
+    "robust": ("robustness", "run_robust", False, False),
+    "quality": ("quality_runtime", "run_quality", True, False),
+    "ood": ("ood_threshold", "run_ood", False, True),
+    "paired": ("paired_timing", "run_paired", True, True),
+}
+
+
 def cmd_bench(a: argparse.Namespace) -> None:
+    import importlib
+
     from ..torch_setup import single_thread
 
     single_thread()  # benchmarks: one thread, timings comparable across runs
     cfg = load_config(a.config)
     a.out = a.out or f"reports/bench/{a.what}.md"
-    if a.what == "s2":
-        from ..bench.s2_solvers import run_s2
-
-        try:
-            run_s2(a, cfg, log=_log)
-        except (ValueError, FileNotFoundError) as exc:
-            raise CLIError(str(exc)) from None
-    elif a.what == "s1":
-        from ..bench.s1_models import run_s1
-
-        run_s1(a, cfg, log=_log)
-    elif a.what == "robust":
-        from ..bench.robustness import run_robust
-
-        if a.model and not Path(a.model).exists():
-            raise CLIError(f"S1 checkpoint {a.model} does not exist")
-        run_robust(a, cfg, log=_log)
-    elif a.what == "handover":
-        from ..bench.handover_sweep import run_handover
-
-        if a.variants == BENCH_S2_VARIANTS:
-            a.variants = None  # the hand-over defaults, not the S2 solver list
-        run_handover(a, cfg, log=_log)
-    elif a.what == "ood":
-        from ..bench.ood_threshold import run_ood
-
-        try:
-            run_ood(a, cfg, log=_log)
-        except (ValueError, FileNotFoundError) as exc:
-            raise CLIError(str(exc)) from None
-    elif a.what == "paired":
-        from ..bench.paired_timing import run_paired
-
-        if a.variants == BENCH_S2_VARIANTS:
-            a.variants = None  # every dual arm of the registry with an S2-alone partner
-        try:
-            run_paired(a, cfg, log=_log)
-        except (ValueError, FileNotFoundError) as exc:
-            raise CLIError(str(exc)) from None
-    elif a.what == "s1-step":
-        from ..bench.s1_step_cost import run_s1_step
-
-        if a.variants == BENCH_S2_VARIANTS:
-            a.variants = None  # the route follower
-        try:
-            run_s1_step(a, cfg, log=_log)
-        except (ValueError, FileNotFoundError) as exc:
-            raise CLIError(str(exc)) from None
-    elif a.what == "quality":
-        from ..bench.quality_runtime import DEFAULT_VARIANTS, run_quality
-
-        if a.variants == BENCH_S2_VARIANTS:
-            a.variants = list(DEFAULT_VARIANTS)
-        run_quality(a, cfg, log=_log)
+    module, func, own_default, user_errors = TARGETS[a.what]
+    mod = importlib.import_module(f"..bench.{module}", __package__)
+    if own_default and a.variants == BENCH_S2_VARIANTS:
+        # the target's own default: the hand-over variants, the quality arms, every dual arm, RF
+        a.variants = list(mod.DEFAULT_VARIANTS) if hasattr(mod, "DEFAULT_VARIANTS") else None
+    if a.what == "robust" and a.model and not Path(a.model).exists():
+        raise CLIError(f"S1 checkpoint {a.model} does not exist")
+    try:
+        getattr(mod, func)(a, cfg, log=_log)
+    except (ValueError, FileNotFoundError) as exc:
+        if not user_errors:
+            raise
+        raise CLIError(str(exc)) from None
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("bench", help="benchmarks (not tests): S2 solvers, S1, MC hand-over, side by side")
-    s.add_argument("what", choices=["s2", "s1", "s1-step", "handover", "robust", "quality", "ood", "paired"], help="which benchmark")
+    s.add_argument("what", choices=list(TARGETS), help="which benchmark")
     s.add_argument("--config", nargs="+", default=["config/config.yaml"], help=CONFIG_HELP + " (default config/config.yaml)")
     s.add_argument("--instances-dir", default="data/instances", help="holds {family}/{split}.parquet (default data/instances)")
     s.add_argument("--families", nargs="+", help="families to run (default: the config's)")
