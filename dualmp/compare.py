@@ -18,8 +18,13 @@ TIMING_COLUMNS = ("runtime_ms", "cpu_ms", "s1_ms", "s2_ms", "wall_s", "train_sec
 _MEASURED = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)? ?(?:ms|s)\b")
 
 
+def timing(column: str) -> bool:
+    """A column that holds a measured time (``runtime_ms``, ``cbf_ms``, ``train_seconds``, ...)."""
+    return column in TIMING_COLUMNS or column.endswith(("_ms", "_seconds"))
+
+
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
-    df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
+    df = df.drop(columns=[c for c in df.columns if timing(c)])
     for c in df.columns:
         if len(df) and df[c].map(lambda v: isinstance(v, str)).all():
             df[c] = df[c].map(lambda v: _MEASURED.sub("<time>", v))
