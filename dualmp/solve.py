@@ -98,9 +98,8 @@ def solve_paired(arms: dict[str, tuple], budget_s: float, log=None) -> dict[str,
     each planner are the ones ``solve_batch`` would give it alone (timings aside)."""
     from .progress import Progress
 
-    order: list[str] = []  # every instance id once, in the order the arms list them
-    for _, scenarios, _ in arms.values():
-        order += [sc.instance_id for sc in scenarios if sc.instance_id not in order]
+    # every instance id once, in the order the arms list them
+    order = list(dict.fromkeys(sc.instance_id for _, scenarios, _ in arms.values() for sc in scenarios))
     index = {label: {sc.instance_id: sc for sc in scenarios} for label, (_, scenarios, _) in arms.items()}
     out = {label: ([], [], []) for label in arms}
     progress = Progress(len(order), "solve " + ", ".join(arms))

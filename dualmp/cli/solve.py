@@ -51,7 +51,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
     from ..torch_setup import set_threads
 
     set_threads(a.threads, load_torch=False)  # before the imports: S2-only planners never load torch
-    from ..configurations import registry
+    from ..configurations import S1Spec, registry
     from ..solve import solve_paired
     from ..userscenario import load_instances
 
@@ -77,7 +77,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
     for name in a.planner:
         conf = reg.get(name)
         model = a.model
-        if conf is not None and conf.model_path("FAMILY") is not None:  # an S1 network (not the route follower)
+        if conf is not None and isinstance(conf.s1, S1Spec):  # an S1 network (not the route follower)
             model = _fill(a.model, teacher=conf.s1.teacher, stage=conf.s1.stage)
         planner, config_hash = _build_planner(name, cfg, model, a.portfolio, reg)
         first = a.first
