@@ -7,8 +7,14 @@ import torch
 from hypothesis import given, settings, strategies as st
 
 from dualmp.learning.architecture import ModelConfig
+from dualmp.learning.features import situation_grid
 from dualmp.learning.model import S1Policy
 from dualmp.learning.numpy_policy import NumpyPolicy
+from dualmp.learning.train import make_checkpoint, save_checkpoint
+from dualmp.planners.neural import NeuralPlanner
+
+from conftest import s1_options
+from s1_helpers import box_scenario
 
 
 def _model(seed: int, cfg: ModelConfig | None = None) -> S1Policy:
@@ -47,7 +53,7 @@ def test_controls_equal_the_torch_model_on_random_states(seed, batch):
     rng = np.random.default_rng(seed)
     ctx, dyn, goal, sit = _states(rng, batch, m.cfg)
     npp = NumpyPolicy(m.state_dict(), m.cfg)
-    got = npp.delta_u(ctx, dyn, goal, npp.encode_situation(sit))
+    got = npp.delta_u(ctx, dyn, goal, npp.situation_bias(sit))
     ref = _torch_delta_u(m, ctx, dyn, goal, sit)
     assert got.shape == (batch, 2) and got.dtype == np.float32
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6)
@@ -61,7 +67,7 @@ def test_other_architectures_and_batch_one_after_a_larger_batch():
     npp = NumpyPolicy(m.state_dict(), cfg)
     rng = np.random.default_rng(1)
     ctx, dyn, goal, sit = _states(rng, 5, cfg)
-    code = npp.encode_situation(sit)
+    code = npp.situation_bias(sit)
     npp.delta_u(ctx, dyn, goal, code)
     for i in (4, 0):
         got = npp.delta_u(ctx[i:i + 1], dyn[i:i + 1], goal[i:i + 1], code)
@@ -76,41 +82,43 @@ def test_a_state_dict_missing_a_layer_is_named():
         NumpyPolicy(sd)
 
 
-def _plain_delta_u(npp: NumpyPolicy, ctx, dyn, goal, sit_code) -> np.ndarray:
-    """The forward pass as plain numpy expressions (each one allocating its result)."""
-    L, k = npp.cfg.context_len, npp.cfg.kernel
-    x = ctx * npp._ctx_scale + npp._ctx_shift
-    for w, b in npp._conv:
-        pad = np.zeros((len(x), L + k - 1, x.shape[2]), dtype=np.float32)
-        pad[:, k // 2:k // 2 + L] = x
-        col = np.concatenate([pad[:, j:j + L] for j in range(k)], axis=2)
-        x = np.maximum(col @ w + b, 0.0)
-    parts = [x.mean(axis=1), np.broadcast_to(sit_code, (len(x), sit_code.shape[1]))]
-    for name, v, mean, std in (("dyn", dyn, npp._dyn_mean, npp._dyn_std), ("goal", goal, npp._goal_mean, npp._goal_std)):
-        w, b = npp._lin[name]
-        parts.append(np.maximum(((v - mean) / std) @ w + b, 0.0))
-    z = np.concatenate(parts, axis=1)
-    for name in ("head1", "head2"):
-        w, b = npp._lin[name]
-        z = np.maximum(z @ w + b, 0.0)
-    w, b = npp._lin["head3"]
-    return (z @ w + b) * npp._du_std + npp._du_mean
-
-
 @settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 3, 8]), small=st.booleans())
-def test_the_buffered_forward_pass_equals_the_plain_expressions_bit_for_bit(seed, batch, small):
-    """``delta_u`` writes every step into preallocated buffers: the same float32 results as
-    the allocating expressions, and a returned Δu is not overwritten by the next query."""
+@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([2, 3, 8]), small=st.booleans())
+def test_a_batch_equals_its_rows_and_a_returned_delta_u_is_kept(seed, batch, small):
+    """The buffers are reused: a returned Δu is not overwritten by the next query, and a
+    batch gives its rows' answers queried one at a time (to float32 rounding: BLAS may
+    sum a batch in another order)."""
     cfg = (ModelConfig(conv_channels=(8, 16, 12), kernel=5, sit_width=16, dyn_width=8, goal_width=4, hidden=32)
            if small else ModelConfig())
     m = _model(seed % 5, cfg)
     npp = NumpyPolicy(m.state_dict(), cfg)
     rng = np.random.default_rng(seed)
     ctx, dyn, goal, sit = _states(rng, batch, cfg)
-    code = npp.encode_situation(sit)
+    code = npp.situation_bias(sit)
     got = npp.delta_u(ctx, dyn, goal, code)
-    np.testing.assert_array_equal(got, _plain_delta_u(npp, ctx, dyn, goal, code))
     first = got.copy()
+    rows = np.concatenate([npp.delta_u(ctx[i:i + 1], dyn[i:i + 1], goal[i:i + 1], code) for i in range(batch)])
     npp.delta_u(ctx[::-1].copy(), dyn, goal, code)
     np.testing.assert_array_equal(got, first)
+    np.testing.assert_allclose(rows, got, rtol=0, atol=1e-6)
+
+
+def test_at_every_query_of_a_rollout_the_controls_equal_the_torch_model(tmp_path):
+    """The planner built from a checkpoint runs the numpy pass; at each of a whole rollout's
+    queries (the recorded run-time features) torch's Δu for the same inputs is the same."""
+    m = _model(2)
+    with torch.no_grad():
+        m.du_std.fill_(0.3)
+    path = tmp_path / "s1.pt"
+    save_checkpoint(make_checkpoint(m, {"epochs": 1}, {"best_epoch": 1}), path)
+    planner = NeuralPlanner(str(path), s1_options())
+    planner.trace = []
+    sc = box_scenario(1)
+    ro = planner.plan(sc)
+    assert ro.stats["net_evals"] == len(planner.trace) > 5
+    npp = planner.policy
+    sit = situation_grid(sc, m.cfg.grid_n)[None]
+    for f in planner.trace:  # the network's inputs are the features cast to float32
+        ctx, dyn, goal = (np.asarray(v, dtype=np.float32) for v in (f.ctx, f.dyn, f.goal))
+        ref = _torch_delta_u(m, ctx, dyn, goal, sit)
+        np.testing.assert_allclose(npp.delta_u(ctx, dyn, goal, npp.situation_bias(sit)), ref, rtol=0, atol=1e-6)

@@ -549,7 +549,7 @@ class NeuralPlanner:
     def _prepare(self, scenario: Scenario) -> dict:
         def make() -> dict:
             return {
-                "sit_code": self.policy.encode_situation(situation_grid(scenario, self.policy.cfg.grid_n)),
+                "sit_bias": self.policy.situation_bias(situation_grid(scenario, self.policy.cfg.grid_n)),
                 "goal": scenario.goal[None].astype(float),
                 "coef": scenario.coef[None].astype(float),
                 "coef_list": [float(v) for v in scenario.coef],
@@ -580,7 +580,7 @@ class NeuralPlanner:
             np.copyto(self._features.goal, f.goal)
             c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
         w = self._features
-        du = self.policy.delta_u(w.ctx, w.dyn, w.goal, prep["sit_code"])[0].tolist()
+        du = self.policy.delta_u(w.ctx, w.dyn, w.goal, prep["sit_bias"])[0].tolist()
         return u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]
 
     # ------------------------------------------------------------ rollout
