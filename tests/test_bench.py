@@ -74,6 +74,8 @@ def test_bench_paired_and_s1_step_on_the_probe_split(tmp_path, test_cfg):
     a.variants, a.out = ["RF"], tmp_path / "step.md"
     steps = run_s1_step(a, test_cfg, log=lambda *_: None)
     assert list(steps.variant) == ["RF", "RF"] and (steps.steps > 0).all()
+    # the repeated call (the preparation cached) is timed on its own and reported
+    assert (steps.loop_cpu_ms > 0).all() and "preparation CPU ms per query" in a.out.read_text()
     assert "| RF | LS | 2 |" in a.out.read_text()
     with pytest.raises(ValueError, match="not S1 configurations"):
         run_s1_step(SimpleNamespace(**{**vars(a), "variants": ["CBF"]}), test_cfg)

@@ -6,6 +6,11 @@ of the whole call (the per-query preparation: situation grid, guidance route;
 the features, the network, the filter, the stall rules and the final exact
 verification) over the control steps it executed, pooled per family, with the
 median of the per-instance values beside it and the mean per query.
+
+Each instance is planned a second time right after: the preparation is cached on
+the scenario, and the rollout is the same (checked), so the second call's CPU
+time is the step loop alone (features, network, filter, verification) and the
+difference is the preparation's, reported per query.
 """
 from __future__ import annotations
 
@@ -37,20 +42,31 @@ def run_s1_step(a, cfg: dict, log=print) -> pd.DataFrame:
             if model is not None and not Path(model).is_file():
                 log(f"{name} on {fam}: no checkpoint {model}, skipped")
                 continue
-            rows += bench_rows(conf.build(model, conf.portfolio_path(fam, a.portfolio_dir)), scs, fam, name, a.timeout)
+            planner = conf.build(model, conf.portfolio_path(fam, a.portfolio_dir))
+            for sc in scs:
+                first, again = (bench_rows(planner, [sc], fam, name, a.timeout)[0] for _ in range(2))
+                if (again["steps"], again["status"]) != (first["steps"], first["status"]):
+                    raise RuntimeError(f"{name} on {sc.instance_id}: a second call gave another rollout")
+                rows.append({**first, "loop_cpu_ms": again["cpu_ms"]})
     df = pd.DataFrame(rows)
     table = []
     for (name, fam), g in df.groupby(["variant", "family"], sort=False):
         moved = g[g.steps > 0]
         table.append([name, fam, str(len(g)), f"{100 * g.success.mean():.0f}",
                       f"{1e3 * moved.cpu_ms.sum() / moved.steps.sum():.0f}",
-                      f"{1e3 * np.median(moved.cpu_ms / moved.steps):.0f}", f"{g.cpu_ms.mean():.1f}"])
-        log(f"{name} {fam}: {table[-1][4]} us of CPU per step")
+                      f"{1e3 * np.median(moved.cpu_ms / moved.steps):.0f}",
+                      f"{1e3 * moved.loop_cpu_ms.sum() / moved.steps.sum():.0f}",
+                      f"{(g.cpu_ms - g.loop_cpu_ms).mean():.2f}", f"{g.cpu_ms.mean():.1f}"])
+        log(f"{name} {fam}: {table[-1][4]} us of CPU per step, {table[-1][6]} in the step loop")
     lines = ["# S1 cost per control step", "",
              f"First {a.n} {split} instances per family, one thread; CPU time of the whole planning call "
              "(preparation, features, network, filter, verification) over the steps executed "
              "(`dualmp bench s1-step`).", "",
+             "The step loop alone (features, network, filter, verification) is the same call "
+             "repeated with the preparation (situation grid, guidance route) cached; the preparation "
+             "column is the difference, per query.", "",
              md_table(["S1", "family", "n", "success %", "CPU µs per step (pooled)", "median µs per step",
+                       "step loop µs per step (pooled)", "preparation CPU ms per query",
                        "mean CPU ms per query"], table)]
     write_report(lines, df, Path(a.out), "Config", {"families": families, "split": split, "n": a.n})
     return df
