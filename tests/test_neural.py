@@ -359,3 +359,37 @@ def test_late_tiers_equal_the_clipped_tiers(seed, escape, far):
         lists, stacked = f._late_tiers(x, u)
         assert lists == [t.tolist() for t in want]
         assert np.array_equal(stacked, np.concatenate(want)) and stacked.dtype == np.float64
+
+
+@settings(max_examples=400, deadline=None)
+@given(seed=st.integers(0, 100_000), ux=st.floats(-3, 3), uy=st.floats(-3, 3), comfort=st.floats(0.0, 0.6),
+       with_u=st.booleans(), near_goal=st.booleans())
+def test_the_compiled_search_equals_the_python_search_bit_for_bit(seed, ux, uy, comfort, with_u, near_goal):
+    """``_search`` (the candidate tests in ``_filtercore.c``) returns the controls ``_search_py``
+    returns, both the comfortable and the admissible one, on scenes crowded around x."""
+    sc, x = _random_scene(seed)
+    if near_goal:  # the late tiers' goal-directed control and the keys' goal term at short range
+        sc = Scenario(bounds=sc.bounds, start=x, goal=x + np.array([0.3, -0.2]), obstacles=sc.obstacles,
+                      drift=sc.drift)
+    f = SafetyFilter(sc, comfort=comfort)
+    u = np.array([ux, uy])
+    dx = f.point_dist_list(float(x[0]), float(x[1]))
+    for need_c in ([None, f.comfort_need(dx)] if comfort > 0 else [None]):
+        got = f._search(x, u, _next(sc), dx, need_c, with_u)
+        want = f._search_py(x, u, _next(sc), dx, need_c, with_u)
+        for g, w in zip(got, want):
+            assert (g is None) == (w is None)
+            if g is not None:
+                assert np.array_equal(g, w) and g.dtype == w.dtype
+
+
+def test_a_nan_control_is_searched_by_the_python_scan():
+    """A NaN key leaves the compiled search (its order is not argmin's): the answer is the scan's."""
+    sc, x = _random_scene(3)
+    f = SafetyFilter(sc)
+    u = np.array([np.nan, 1.0])
+    got = f._search(x, u, _next(sc), None, None, True)
+    want = f._search_py(x, u, _next(sc), None, None, True)
+    assert (got[1] is None) == (want[1] is None)
+    if got[1] is not None:
+        assert np.array_equal(got[1], want[1])

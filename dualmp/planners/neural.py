@@ -74,6 +74,11 @@ from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_c
                                   static_dynamics, WindowFeatures)
 from ..learning.numpy_policy import NumpyPolicy
 from ..learning.subgoal import SubgoalTracker
+try:
+    from ._filtercore import point_dist_list as _point_dist_list, search_batch, step_check
+except ImportError as exc:  # a source tree run without installing
+    raise ImportError("the S1 filter's C module dualmp.planners._filtercore is not built: install the package "
+                      "(pip install -e .) or build it in place (python setup.py build_ext --inplace)") from exc
 from .base import LoopSettings, Rollout
 from .s1_options import S1Options
 
@@ -186,6 +191,9 @@ class SafetyFilter:
         self._goal_arr = (np.float64(scenario.goal[0]), np.float64(scenario.goal[1]))
         self._u_bounds = (-scenario.u_max, scenario.u_max)
         self._tiers_u: tuple = ()
+        # the rectangles as contiguous float64 (M, 4) for search_batch: (cx, cy, hx, hy), (x1, y1, x2, y2)
+        self._ch = np.ascontiguousarray(np.concatenate([self.c, self.h], 1), dtype=float).reshape(-1, 4)
+        self._rects_c = np.ascontiguousarray(r, dtype=float).reshape(-1, 4)
 
     def point_dist(self, p: np.ndarray) -> np.ndarray:
         """Unsigned distance (K, M) from points (K, 2) to each rectangle (0 inside)."""
@@ -193,15 +201,9 @@ class SafetyFilter:
         return np.sqrt(np.square(np.maximum(q, 0.0)).sum(-1))
 
     def point_dist_list(self, px: float, py: float) -> list[float]:
-        """``point_dist`` of one point as a list (scalar maths, the same IEEE operations:
-        bit-identical, and 2–6× faster than numpy for the benchmark's ≤ 20 rectangles)."""
-        sqrt = math.sqrt
-        out = []
-        for cx, cy, hx, hy in self.ch_list:
-            qx, qy = abs(px - cx) - hx, abs(py - cy) - hy
-            qx, qy = (qx if qx > 0.0 else 0.0), (qy if qy > 0.0 else 0.0)
-            out.append(sqrt(qx * qx + qy * qy))
-        return out
+        """``point_dist`` of one point as a list (compiled scalar maths, the same IEEE
+        operations: bit-identical, and several times faster than numpy for ≤ 40 rectangles)."""
+        return _point_dist_list(px, py, self._ch)
 
     def admissible(self, x: np.ndarray, xn: np.ndarray, dx: np.ndarray | None = None,
                    need: float | None = None) -> np.ndarray:
@@ -329,6 +331,45 @@ class SafetyFilter:
 
     def _search(self, x: np.ndarray, u: np.ndarray, next_state, dx: np.ndarray | None, comfort_need: float | None,
                 with_u: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``_search_py``'s answer, its candidate tests run by the compiled ``search_batch``
+        (``_filtercore.c``, the same operations in the same order: tested equal bit for bit);
+        a NaN key (only NaN controls lead there) goes to ``_search_py`` itself."""
+        x0, x1 = float(x[0]), float(x[1])
+        if len(self.rects):
+            da = (self.point_dist_list(x0, x1) if dx is None
+                  else dx if isinstance(dx, list) else np.asarray(dx).reshape(-1).tolist())
+        else:
+            da = []
+        u0, u1 = float(u[0]), float(u[1])
+        gx, gy = self.goal_xy
+        hard_best = None
+        for tiers, stacked in self._batches(x, u, with_u):
+            xn = np.ascontiguousarray(next_state(x, stacked), dtype=float)
+            got = search_batch(x0, x1, u0, u1, gx, gy, stacked, xn, [len(t) for t in tiers], da, self._ch, self._rects_c,
+                               self.bounds, self.need, comfort_need, hard_best is None)
+            if got is None:
+                return self._search_py(x, u, next_state, dx, comfort_need, with_u)
+            b_c, b_h = got
+            if hard_best is None and b_h >= 0:
+                hard_best = stacked[b_h].copy()
+                if comfort_need is None:
+                    return None, hard_best
+            if b_c >= 0:
+                return stacked[b_c].copy(), hard_best
+        return None, hard_best
+
+    def _batches(self, x: np.ndarray, u: np.ndarray, with_u: bool):
+        """The two batches of candidates (the tiers as lists of pairs, stacked): u itself when
+        ``with_u`` and tiers 1-3 (``_early_tiers``), then the late tiers (built only if reached)."""
+        tiers, stacked = self._early_tiers(u)
+        if with_u:
+            u_clip = np.clip(u[None], -self.sc.u_max, self.sc.u_max)
+            tiers, stacked = [u_clip.tolist()] + tiers, np.concatenate([u_clip, stacked])
+        yield tiers, stacked
+        yield self._late_tiers(x, u)
+
+    def _search_py(self, x: np.ndarray, u: np.ndarray, next_state, dx: np.ndarray | None, comfort_need: float | None,
+                   with_u: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The tiers in order (u itself first when ``with_u``): (the best candidate of the first
         tier with a comfortable one, the best of the first tier with an admissible one).
         Comfortable: admissible and the same test with distance ``comfort_need`` (None: no
@@ -360,15 +401,7 @@ class SafetyFilter:
         ch, rects, sqrt = self.ch_list, self.rect_list, math.sqrt
         hard_best = None
 
-        def batches():
-            tiers, stacked = self._early_tiers(u)
-            if with_u:
-                u_clip = np.clip(u[None], -self.sc.u_max, self.sc.u_max)
-                tiers, stacked = [u_clip.tolist()] + tiers, np.concatenate([u_clip, stacked])
-            yield tiers, stacked
-            yield self._late_tiers(x, u)
-
-        for tiers, stacked in batches():
+        for tiers, stacked in self._batches(x, u, with_u):
             xn = next_state(x, stacked)
             L = np.sqrt(np.square(xn - x[None]).sum(axis=1))  # as admissible
             l_max = float(L.max())
@@ -616,10 +649,8 @@ class NeuralPlanner:
         xmin, xmax, ymin, ymax = sc.bounds
         tol2 = float(sc.goal_tol) ** 2
         has_rects = len(filt.rects) > 0
-        rect_list = filt.rect_list
-        need = filt.need
-        need_in = need - REJECT_MARGIN  # an end point this close: segment_hits is True
-        tanh, sin, hypot, sqrt = math.tanh, math.sin, math.hypot, math.sqrt
+        need, ch_c, rects_c, body_r = filt.need, filt._ch, filt._rects_c, float(sc.body_radius)
+        tanh, sin, hypot = math.tanh, math.sin, math.hypot
 
         def next_states(x: np.ndarray, us: np.ndarray) -> np.ndarray:
             # the filter's candidates are clipped already (np.clip is idempotent: not repeated)
@@ -642,14 +673,13 @@ class NeuralPlanner:
         ux = uy = 0.0
         # point_dist of the current state as a list (the scalar fast path)
         point_dist_list, admissible_one = filt.point_dist_list, filt.admissible_one
-        geo = list(zip(filt.ch_list, rect_list))
         dx = point_dist_list(x0, x1)
         status, err = "timeout", f"horizon of {H} steps exhausted"
         interventions = evals = captured = 0
         cap2 = self.capture_radius ** 2
         carrot = SubgoalTracker(sc, self.lookahead).xy if self.lookahead > 0 else None
         capturing = False
-        comfort, comfort_moved = self.comfort_margin > 0.0, None
+        comfort, comfort_moved, comfort_margin = self.comfort_margin > 0.0, None, self.comfort_margin
         cpat = self.comfort_patience
         st = self.settings
         sw, sd = st.stall_window, st.stall_distance
@@ -691,31 +721,17 @@ class NeuralPlanner:
             n0, n1 = x0 + dt * (ux + fx), x1 + dt * (uy + fy)
             ok = xmin <= n0 <= xmax and ymin <= n1 <= ymax
             db = None
-            if ok and has_rects:
-                half = 0.5 * hypot(n0 - x0, n1 - x1)
-                db = []
-                push = db.append
-                for da, ((cx, cy, hx, hy), rect) in zip(dx, geo):  # point_dist_list, inlined
-                    qx, qy = abs(n0 - cx) - hx, abs(n1 - cy) - hy
-                    qx, qy = (qx if qx > 0.0 else 0.0), (qy if qy > 0.0 else 0.0)
-                    d = sqrt(qx * qx + qy * qy)
-                    push(d)
-                    if (da + d) * 0.5 - half < need and (d < need_in or segment_hits(x0, x1, n0, n1, rect, need)):
-                        ok = False
-                        break
             # (ours) the comfort preference, suspended after `comfort_patience` steps without
             # progress toward the goal (a gap too narrow for the band) until progress resumes
             comfort_on = comfort and t - best_t < cpat
-            if ok and comfort_on and has_rects:  # the proposal also keeps the comfort band?
-                need_c = filt.comfort_need(dx)
-                need_c_in = need_c - REJECT_MARGIN
-                for da, d, rect in zip(dx, db, rect_list):
-                    if (da + d) * 0.5 - half < need_c and (d < need_c_in or segment_hits(x0, x1, n0, n1, rect, need_c)):
-                        u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states,
-                                                    proposal_ok=True, dx=dx)
-                        if u[0] != ux or u[1] != uy:  # replaced by a comfortable candidate
-                            ok, comfort_moved = False, u
-                        break
+            if ok and has_rects:  # per rectangle the Lipschitz bound, then the exact test (compiled)
+                ok, comfortable, db = step_check(x0, x1, n0, n1, 0.5 * hypot(n0 - x0, n1 - x1), dx, ch_c, rects_c,
+                                                 need, comfort_margin if comfort_on else None, body_r)
+                if ok and comfortable is False:  # the proposal leaves the comfort band
+                    u = filt.choose_comfortable(np.array([x0, x1]), np.array([ux, uy]), next_states,
+                                                proposal_ok=True, dx=dx)
+                    if u[0] != ux or u[1] != uy:  # replaced by a comfortable candidate
+                        ok, comfort_moved = False, u
             if ok:
                 a0, a1 = ux, uy
             elif comfort_moved is not None:
