@@ -1,10 +1,17 @@
-"""The hand-written AdamW: bit-identical to torch.optim.AdamW."""
+"""The hand-written AdamW: bit-identical to torch.optim.AdamW, and training without torch._dynamo."""
 from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
 
+import dualmp.learning.train as train
 from dualmp.learning.optimizer import AdamW
+
+from s1_helpers import pursuit_demos
 
 
 def _model(seed: int) -> torch.nn.Module:
@@ -59,3 +66,43 @@ def test_bad_settings_are_rejected():
             AdamW(m.parameters(), **kw)
     with pytest.raises(ValueError, match="empty"):
         AdamW([])
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return pursuit_demos(2)
+
+
+def test_training_gives_the_checkpoint_of_torch_adamw(demos, monkeypatch):
+    df, scs = demos
+    # weight decay and rollout batches on, a warm start fine-tuned at the continual-learning rate
+    cfg = {"epochs": 2, "seed": 5, "batch_size": 16, "rollout_every": 3, "weight_decay": 1e-3}
+    ours = train.train_model(df, scs, cfg)
+    tuned = train.train_model(df, scs, {**cfg, "epochs": 1, "lr": 1e-4}, init=ours)
+    monkeypatch.setattr(train, "AdamW", torch.optim.AdamW)
+    ref = train.train_model(df, scs, cfg)
+    ref_tuned = train.train_model(df, scs, {**cfg, "epochs": 1, "lr": 1e-4}, init=ref)
+    for a, b in ((ours, ref), (tuned, ref_tuned)):
+        assert a["state_dict"].keys() == b["state_dict"].keys()
+        for k in a["state_dict"]:
+            assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k
+        assert a["info"]["best_val_loss"] == b["info"]["best_val_loss"]
+        assert a["info"]["best_epoch"] == b["info"]["best_epoch"]
+    assert not torch.equal(tuned["state_dict"]["head3.weight"], ours["state_dict"]["head3.weight"])
+
+
+def test_training_does_not_import_torch_dynamo():
+    tests = Path(__file__).resolve().parent
+    code = (
+        f"import sys; sys.path.insert(0, {str(tests)!r})\n"
+        "from dualmp.torch_setup import set_threads; set_threads(1)\n"
+        "from s1_helpers import pursuit_demos\n"
+        "from dualmp.learning.train import train_model\n"
+        "df, scs = pursuit_demos(1)\n"
+        "ck = train_model(df, scs, {'epochs': 1, 'batch_size': 16, 'rollout_every': 2})\n"
+        "assert ck['info']['stop_epoch'] == 1\n"
+        "print('torch._dynamo' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == "False"

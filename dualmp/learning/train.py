@@ -3,7 +3,8 @@
 Paper §Training Protocol and Appendix: AdamW, weight decay 1e-5, batch 64,
 10 % validation split by instance, gradient clipping 5.0, Huber δ = 1, 35
 epochs base (12 per continual-learning block), an 8-step differentiable
-rollout every 8 supervised batches, best-validation checkpoint.  Ours:
+rollout every 8 supervised batches, best-validation checkpoint (the AdamW of
+``optimizer``: torch's, bit-identical, without importing torch._dynamo).  Ours:
 ``patience`` ends training once the validation loss has not improved for that
 many epochs (``epochs.stop_epoch``; ``epochs`` stays the maximum), and rows
 with a ``sample_group`` are drawn by exact per-group quotas
@@ -49,6 +50,7 @@ from .losses import (DEFAULT_WEIGHTS, ROLLOUT_TERMS, SUPERVISED_TERMS, TERMS, ap
                      rollout_terms, supervised_terms, weighted_sum)
 from .model import ModelConfig, S1Policy
 from .ood import fit_profile
+from .optimizer import AdamW
 from .subgoal import trajectory_subgoals
 from ..dynamics import step_torch
 from ..progress import Progress
@@ -358,7 +360,7 @@ def train_model(
         pick = np.random.default_rng(seed).choice(len(va_starts), int(cfg["max_val_rollouts"]), replace=False)
         va_starts = np.sort(va_starts[pick])
 
-    opt = torch.optim.AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+    opt = AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
     gen = torch.Generator().manual_seed(seed)
     w = torch.as_tensor(d.weight[tr_rows], dtype=torch.double)
     weighted = not bool(np.all(d.weight[tr_rows] == d.weight[tr_rows][0]))
