@@ -356,9 +356,25 @@ def test_late_tiers_equal_the_clipped_tiers(seed, escape, far):
     u = rng.normal(0, 2.0, 2)
     want = [np.clip(f._tier(i, x, u), -sc.u_max, sc.u_max) for i in range(4, f.n_tiers)]
     for _ in range(2):  # the constant tiers are kept after the first call
-        lists, stacked = f._late_tiers(x, u)
-        assert lists == [t.tolist() for t in want]
+        sizes, stacked = f._late_tiers(x, u)
+        assert sizes == [len(t) for t in want]
         assert np.array_equal(stacked, np.concatenate(want)) and stacked.dtype == np.float64
+
+
+@settings(max_examples=200, deadline=None)
+@given(ux=st.floats(-5, 5), uy=st.floats(-5, 5), seed=st.integers(0, 1000))
+def test_early_tiers_equal_the_clipped_tiers(ux, uy, seed):
+    """``_early_tiers`` (both rotation tiers in one product, one clip) gives np.clip(_tier(i))
+    for tiers 1-3 bit for bit, signed zeros included, and keeps them for a held proposal."""
+    sc, _ = _random_scene(seed)
+    f = SafetyFilter(sc)
+    u = np.array([ux, uy])
+    want = [np.clip(f._tier(i, None, u), -sc.u_max, sc.u_max) for i in (1, 2, 3)]
+    sizes, stacked = f._early_tiers(u)
+    assert sizes == [len(t) for t in want]
+    assert np.array_equal(stacked, np.concatenate(want))
+    assert np.array_equal(np.signbit(stacked), np.signbit(np.concatenate(want)))
+    assert f._early_tiers(u.copy())[1] is stacked
 
 
 @settings(max_examples=400, deadline=None)

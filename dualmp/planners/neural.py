@@ -181,6 +181,8 @@ class SafetyFilter:
             return np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
 
         self.rot_small, self.rot_large = rot(small), rot(large)
+        self.rot_both = np.concatenate([self.rot_small, self.rot_large])
+        self._early_sizes = [len(small), 2, len(large)]
         a = np.radians(np.arange(0.0, 360.0, 22.5))
         um = scenario.u_max
         self.escape = np.clip(um * math.sqrt(2.0) * np.stack([np.cos(a), np.sin(a)], 1), -um, um) if escape else None
@@ -296,14 +298,16 @@ class SafetyFilter:
         return self._search(x, u, next_state, dx, None, not proposal_rejected)[1]
 
     def _early_tiers(self, u: np.ndarray) -> tuple[list, np.ndarray]:
-        """Tiers 1–3 (rotations and scalings of u), clipped: as lists per tier and stacked.
+        """Tiers 1–3 (rotations and scalings of u), clipped: their sizes and the candidates stacked.
         They depend on u alone, and a held proposal comes back step after step, so they
         are kept for the last u (the same expressions: the same values)."""
         key = (float(u[0]), float(u[1]))
         if self._tiers_key != key:
             um = self.sc.u_max
-            tiers = [np.clip(self._tier(i, None, u), -um, um) for i in (1, 2, 3)]
-            self._tiers_key, self._tiers_u = key, ([t.tolist() for t in tiers], np.concatenate(tiers))
+            rot = self.rot_both @ u  # tiers 1 and 3 in one product (each row as _tier's)
+            k = len(self.rot_small)
+            stacked = np.concatenate([rot[:k], np.stack([0.6 * u, 0.3 * u]), rot[k:]])
+            self._tiers_key, self._tiers_u = key, (self._early_sizes, np.clip(stacked, -um, um, out=stacked))
         return self._tiers_u
 
     def _late_tiers(self, x: np.ndarray, u: np.ndarray) -> tuple[list, np.ndarray]:
@@ -314,8 +318,8 @@ class SafetyFilter:
         if self._late is None:
             um = self.sc.u_max
             rest = [np.clip(self._tier(i, x, u), -um, um) for i in range(5, self.n_tiers)]
-            self._late = ([t.tolist() for t in rest], np.concatenate([np.zeros((1, 2))] + rest))
-        rest, stacked = self._late
+            self._late = ([1] + [len(t) for t in rest], np.concatenate([np.zeros((1, 2))] + rest))
+        sizes, stacked = self._late
         x0, x1 = float(x[0]), float(x[1])
         c0, c1, c2, c3, c4, c5 = self._coef_list
         gx, gy = self._goal_arr
@@ -327,7 +331,7 @@ class SafetyFilter:
         v0, v1 = float(hi if v0 > hi else v0), float(hi if v1 > hi else v1)
         stacked = stacked.copy()
         stacked[0, 0], stacked[0, 1] = v0, v1
-        return [[[v0, v1]]] + rest, stacked
+        return sizes, stacked
 
     def _search(self, x: np.ndarray, u: np.ndarray, next_state, dx: np.ndarray | None, comfort_need: float | None,
                 with_u: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -343,9 +347,9 @@ class SafetyFilter:
         u0, u1 = float(u[0]), float(u[1])
         gx, gy = self.goal_xy
         hard_best = None
-        for tiers, stacked in self._batches(x, u, with_u):
+        for sizes, stacked in self._batches(x, u, with_u):
             xn = np.ascontiguousarray(next_state(x, stacked), dtype=float)
-            got = search_batch(x0, x1, u0, u1, gx, gy, stacked, xn, [len(t) for t in tiers], da, self._ch, self._rects_c,
+            got = search_batch(x0, x1, u0, u1, gx, gy, stacked, xn, sizes, da, self._ch, self._rects_c,
                                self.bounds, self.need, comfort_need, hard_best is None)
             if got is None:
                 return self._search_py(x, u, next_state, dx, comfort_need, with_u)
@@ -359,13 +363,13 @@ class SafetyFilter:
         return None, hard_best
 
     def _batches(self, x: np.ndarray, u: np.ndarray, with_u: bool):
-        """The two batches of candidates (the tiers as lists of pairs, stacked): u itself when
-        ``with_u`` and tiers 1-3 (``_early_tiers``), then the late tiers (built only if reached)."""
-        tiers, stacked = self._early_tiers(u)
+        """The two batches of candidates (the tiers' sizes, the candidates stacked): u itself
+        when ``with_u`` and tiers 1-3 (``_early_tiers``), then the late tiers (built only if reached)."""
+        sizes, stacked = self._early_tiers(u)
         if with_u:
             u_clip = np.clip(u[None], -self.sc.u_max, self.sc.u_max)
-            tiers, stacked = [u_clip.tolist()] + tiers, np.concatenate([u_clip, stacked])
-        yield tiers, stacked
+            sizes, stacked = [1] + sizes, np.concatenate([u_clip, stacked])
+        yield sizes, stacked
         yield self._late_tiers(x, u)
 
     def _search_py(self, x: np.ndarray, u: np.ndarray, next_state, dx: np.ndarray | None, comfort_need: float | None,
@@ -401,7 +405,10 @@ class SafetyFilter:
         ch, rects, sqrt = self.ch_list, self.rect_list, math.sqrt
         hard_best = None
 
-        for tiers, stacked in self._batches(x, u, with_u):
+        for sizes, stacked in self._batches(x, u, with_u):
+            flat = stacked.tolist()
+            ends = list(itertools.accumulate(sizes))
+            tiers = [flat[e - n:e] for n, e in zip(sizes, ends)]
             xn = next_state(x, stacked)
             L = np.sqrt(np.square(xn - x[None]).sum(axis=1))  # as admissible
             l_max = float(L.max())
