@@ -35,8 +35,10 @@ def run_s1_step(a, cfg: dict, log=print) -> pd.DataFrame:
     split = a.split or "probe"
     rows = []
     for fam in families:
-        scs = read_instances(Path(a.instances_dir) / fam / f"{split}.parquet")[: a.n]
         for name in names:
+            # fresh scenarios per configuration: the preparation cached on them (the guidance
+            # route is shared by every planner of a process) must not carry over
+            scs = read_instances(Path(a.instances_dir) / fam / f"{split}.parquet")[: a.n]
             conf = reg[name]
             model = conf.model_path(fam, a.models_dir)
             if model is not None and not Path(model).is_file():
