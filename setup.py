@@ -1,7 +1,8 @@
 """The compiled part of dualmp (everything else is in pyproject.toml): the S1 safety
-filter's candidate search, built without floating-point contraction so that its
-products and sums round as the Python reference's do."""
+filter's hot loops and the route tracker's projection, built without floating-point
+contraction so that their products and sums round as the Python they replace."""
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("dualmp.planners._filtercore", ["dualmp/planners/_filtercore.c"],
-                             extra_compile_args=["-ffp-contract=off", "-fno-fast-math"])])
+EXACT = ["-ffp-contract=off", "-fno-fast-math"]
+setup(ext_modules=[Extension("dualmp.planners._filtercore", ["dualmp/planners/_filtercore.c"], extra_compile_args=EXACT),
+                   Extension("dualmp._routecore", ["dualmp/_routecore.c"], extra_compile_args=EXACT)])

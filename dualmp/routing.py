@@ -12,7 +12,6 @@ search of the authors (which overestimates by up to ~8 %); see docs/deviations.m
 """
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
 import math
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from .geometry import (Bounds, as_rects, in_bounds, min_signed_distance, points_clear_of_rects,
                        segment_rect_distance, signed_distance)
+from .native import project_window as _project_window
 from .visgraph import ARC_STEP, SegmentClearance, lazy_astar
 
 REPROJECT_DISTANCE = 1.0  # m: farther than this from the local window, project onto the whole forward route
@@ -244,44 +244,20 @@ def project_window(points: np.ndarray, cum: np.ndarray, x: np.ndarray, s_prev: f
     """(arc length, distance) of the route point closest to x with arc length in
     [s_prev − back, s_prev + ahead]: a windowed projection, so a route that
     folds back near itself is not skipped ahead.  Each segment's candidate is
-    kept inside that segment (a window edge beyond it must not drag it out)."""
+    kept inside that segment (a window edge beyond it must not drag it out).
+    Compiled (``_routecore.c``): segment by segment in scalar code, the IEEE operations
+    of the vectorised form (clip as max-then-min, libm's hypot, which np.hypot is, for
+    the distances of the nearest candidates), tested equal to it bit for bit."""
     pts = np.asarray(points, dtype=float)
-    return _project_lists(pts[:, 0].tolist(), pts[:, 1].tolist(), np.asarray(cum, dtype=float).tolist(),
-                          float(x[0]), float(x[1]), s_prev, back, ahead)
+    return _project_window(*_route_arrays(pts, cum), float(x[0]), float(x[1]), float(s_prev), float(back),
+                           float(ahead))
 
 
-def _project_lists(px: list[float], py: list[float], cum: list[float], x0: float, x1: float, s_prev: float,
-                   back: float, ahead: float) -> tuple[float, float]:
-    """`project_window` on coordinate lists, segment by segment in scalar code: the
-    IEEE operations of its vectorised form (clip as max-then-min, np.hypot for
-    the distances of the nearest candidates: math.hypot rounds differently)."""
-    lo, hi = s_prev - back, s_prev + ahead
-    n = len(px) - 1  # segments
-    i0 = min(max(bisect.bisect_right(cum, lo) - 1, 0), n - 1)  # a window past the end: the last one
-    i1 = max(min(bisect.bisect_left(cum, hi) + 1, n), i0 + 1)
-    cand = []
-    for k in range(i0, i1):
-        ax, ay, c0 = px[k], py[k], cum[k]
-        abx, aby = px[k + 1] - ax, py[k + 1] - ay
-        seg = math.sqrt(abx * abx + aby * aby)
-        seg = seg if seg > 1e-12 else 1e-12
-        v = c0 + ((x0 - ax) * abx + (x1 - ay) * aby) / seg
-        left, right = (c0 if c0 > lo else lo), (c0 + seg if c0 + seg < hi else hi)
-        v = v if v > left else left  # np.clip: maximum, then minimum
-        v = v if v < right else right
-        v = v if v > c0 else c0
-        w = (v - c0) / seg
-        dx, dy = ax + w * abx - x0, ay + w * aby - x1
-        cand.append((dx * dx + dy * dy, v, dx, dy))
-    # the least hypot is among the squared distances within rounding of the least
-    near = min(c[0] for c in cand) * (1 + 1e-12) + 1e-300
-    best_s = best_d = math.nan
-    for sq, v, dx, dy in cand:
-        if sq <= near:
-            d = float(np.hypot(dx, dy))
-            if not d >= best_d:  # the first of equal distances (argmin)
-                best_s, best_d = v, d
-    return best_s, best_d
+def _route_arrays(points: np.ndarray, cum: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The route's x, y and arc lengths as contiguous float64 arrays (``_project_window``'s input)."""
+    pts = np.asarray(points, dtype=float)
+    return (np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+            np.ascontiguousarray(cum, dtype=float))
 
 
 class RouteProgress:
@@ -295,13 +271,13 @@ class RouteProgress:
         if len(self.points) < 2:
             self.points = np.vstack([self.points, self.points[-1:]])
         self.cum = arc_lengths(self.points)
-        self._lists = (self.points[:, 0].tolist(), self.points[:, 1].tolist(), self.cum.tolist())
+        self._arrays = _route_arrays(self.points, self.cum)
         self.s = float(s0)
 
     def at(self, s0: float) -> "RouteProgress":
         """A fresh tracker on the same route from arc length s0 (the arrays are shared)."""
         t = RouteProgress.__new__(RouteProgress)
-        t.points, t.cum, t._lists, t.s = self.points, self.cum, self._lists, float(s0)
+        t.points, t.cum, t._arrays, t.s = self.points, self.cum, self._arrays, float(s0)
         return t
 
     @property
@@ -310,9 +286,9 @@ class RouteProgress:
 
     def update(self, x) -> float:
         x0, x1 = float(x[0]), float(x[1])
-        s, d = _project_lists(*self._lists, x0, x1, self.s, 1.0, 3.0)
+        s, d = _project_window(*self._arrays, x0, x1, self.s, 1.0, 3.0)
         if d > REPROJECT_DISTANCE:
-            s2, d2 = _project_lists(*self._lists, x0, x1, self.s, 1.0, math.inf)
+            s2, d2 = _project_window(*self._arrays, x0, x1, self.s, 1.0, math.inf)
             if d2 < d:
                 s = s2
         self.s = s

@@ -74,11 +74,7 @@ from ..learning.features import (NOMINAL_GAIN, compute_features, goal_directed_c
                                   static_dynamics, WindowFeatures)
 from ..learning.numpy_policy import NumpyPolicy
 from ..learning.subgoal import SubgoalTracker
-try:
-    from ._filtercore import point_dist_list as _point_dist_list, search_batch, step_check
-except ImportError as exc:  # a source tree run without installing
-    raise ImportError("the S1 filter's C module dualmp.planners._filtercore is not built: install the package "
-                      "(pip install -e .) or build it in place (python setup.py build_ext --inplace)") from exc
+from ..native import point_dist_list as _point_dist_list, search_batch, step_check
 from .base import LoopSettings, Rollout
 from .s1_options import S1Options
 
