@@ -7,10 +7,14 @@ the features, the network, the filter, the stall rules and the final exact
 verification) over the control steps it executed, pooled per family, with the
 median of the per-instance values beside it and the mean per query.
 
-Each instance is planned a second time right after: the preparation is cached on
-the scenario, and the rollout is the same (checked), so the second call's CPU
-time is the step loop alone (features, network, filter, verification) and the
-difference is the preparation's, reported per query.
+Before each configuration's measurement on a family, its first instances are planned
+once untimed, on copies of their own (the process's first calls pay one-time costs).  Each instance is then
+planned on three fresh copies, each copy twice: the preparation is cached on the
+scenario, and the rollout is the same (checked), so a second call's CPU time is the
+step loop alone (features, network, filter, verification) and the difference is the
+preparation's, reported per query.  Of the three, the least CPU time of each kind is
+kept: on a shared machine the same call's CPU time varies from one minute to the
+next, and interference only ever adds time.
 """
 from __future__ import annotations
 
@@ -21,8 +25,12 @@ import pandas as pd
 
 from ..configurations import registry
 from ..reports.render import md_table
+from ..rollout import solve_one
 from ..scenario import read_instances
 from .measure import bench_rows, write_report
+
+WARMUP = 3  # instances planned untimed (on their own copies) before each configuration's measurement
+REPEATS = 3  # timed copies of each instance: the least CPU time of each kind is kept
 
 
 def run_s1_step(a, cfg: dict, log=print) -> pd.DataFrame:
@@ -34,22 +42,26 @@ def run_s1_step(a, cfg: dict, log=print) -> pd.DataFrame:
     families = a.families or list(cfg["families"])
     split = a.split or "probe"
     rows = []
+    path = lambda fam: Path(a.instances_dir) / fam / f"{split}.parquet"  # noqa: E731
     for fam in families:
         for name in names:
-            # fresh scenarios per configuration: the preparation cached on them (the guidance
-            # route is shared by every planner of a process) must not carry over
-            scs = read_instances(Path(a.instances_dir) / fam / f"{split}.parquet")[: a.n]
             conf = reg[name]
             model = conf.model_path(fam, a.models_dir)
             if model is not None and not Path(model).is_file():
                 log(f"{name} on {fam}: no checkpoint {model}, skipped")
                 continue
             planner = conf.build(model, conf.portfolio_path(fam, a.portfolio_dir))
-            for sc in scs:
-                first, again = (bench_rows(planner, [sc], fam, name, a.timeout)[0] for _ in range(2))
-                if (again["steps"], again["status"]) != (first["steps"], first["status"]):
-                    raise RuntimeError(f"{name} on {sc.instance_id}: a second call gave another rollout")
-                rows.append({**first, "loop_cpu_ms": again["cpu_ms"]})
+            for sc in read_instances(path(fam))[:WARMUP]:
+                solve_one(planner, sc, a.timeout)  # untimed: the process's first calls pay one-time costs
+            # fresh scenarios per configuration and repeat: the preparation cached on them (the
+            # guidance route is shared by every planner of a process) must not carry over
+            copies = [read_instances(path(fam))[: a.n] for _ in range(REPEATS)]
+            for k in range(len(copies[0])):
+                timed = [[bench_rows(planner, [c[k]], fam, name, a.timeout)[0] for _ in range(2)] for c in copies]
+                if len({(r["steps"], r["status"]) for pair in timed for r in pair}) != 1:
+                    raise RuntimeError(f"{name} on {copies[0][k].instance_id}: a repeated call gave another rollout")
+                rows.append({**timed[0][0], "cpu_ms": min(p[0]["cpu_ms"] for p in timed),
+                             "loop_cpu_ms": min(p[1]["cpu_ms"] for p in timed)})
     df = pd.DataFrame(rows)
     table = []
     for (name, fam), g in df.groupby(["variant", "family"], sort=False):
