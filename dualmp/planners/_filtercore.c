@@ -82,6 +82,16 @@ static int segment_hits(double ax, double ay, double bx, double by, const double
 
 typedef struct { double key; Py_ssize_t j; } Cand;
 
+/* the floats of a PySequence_Fast into out (its length); -1 with the error set */
+static int read_doubles(PyObject *seq, double *out) {
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+        if (out[i] == -1.0 && PyErr_Occurred()) return -1;
+    }
+    return 0;
+}
+
 static int get_buffer(PyObject *o, Py_buffer *view, Py_ssize_t n, const char *what) {
     if (PyObject_GetBuffer(o, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
     if (view->itemsize != sizeof(double) || (view->format && strcmp(view->format, "d") != 0)
@@ -119,10 +129,7 @@ static PyObject *search_batch(PyObject *self, PyObject *args) {
     double *len = PyMem_Malloc((K + 1) * sizeof(double));
     if (!da || !near || !len) { PyErr_NoMemory(); goto done; }
     if (PyErr_Occurred()) goto done;
-    for (Py_ssize_t m = 0; m < M; m++) {
-        da[m] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(da_seq, m));
-        if (da[m] == -1.0 && PyErr_Occurred()) goto done;
-    }
+    if (read_doubles(da_seq, da) < 0) goto done;
     if (get_buffer(cands_o, &cb, 2 * K, "cands") < 0) goto done;
     got = 1;
     if (get_buffer(nexts_o, &nb, 2 * K, "nexts") < 0) goto done;
@@ -293,12 +300,10 @@ static PyObject *step_check(PyObject *self, PyObject *args) {
     Py_buffer chb, rb;
     int got = 0;
     PyObject *result = NULL;
-    double *da = PyMem_Malloc((2 * M + 1) * sizeof(double)), *db = da + M;
+    double *da = PyMem_Malloc((2 * M + 1) * sizeof(double));
     if (!da) { PyErr_NoMemory(); goto done; }
-    for (Py_ssize_t m = 0; m < M; m++) {
-        da[m] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(da_seq, m));
-        if (da[m] == -1.0 && PyErr_Occurred()) goto done;
-    }
+    double *db = da + M;
+    if (read_doubles(da_seq, da) < 0) goto done;
     if (get_buffer(ch_o, &chb, 4 * M, "ch") < 0) goto done;
     got = 1;
     if (get_buffer(rects_o, &rb, 4 * M, "rects") < 0) goto done;
