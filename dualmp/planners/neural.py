@@ -335,11 +335,7 @@ class SafetyFilter:
         (``_filtercore.c``, the same operations in the same order: tested equal bit for bit);
         a NaN key (only NaN controls lead there) goes to ``_search_py`` itself."""
         x0, x1 = float(x[0]), float(x[1])
-        if len(self.rects):
-            da = (self.point_dist_list(x0, x1) if dx is None
-                  else dx if isinstance(dx, list) else np.asarray(dx).reshape(-1).tolist())
-        else:
-            da = []
+        da = self._dist_list(x0, x1, dx)
         u0, u1 = float(u[0]), float(u[1])
         gx, gy = self.goal_xy
         hard_best = None
@@ -357,6 +353,14 @@ class SafetyFilter:
             if b_c >= 0:
                 return stacked[b_c].copy(), hard_best
         return None, hard_best
+
+    def _dist_list(self, x0: float, x1: float, dx) -> list[float]:
+        """x's point distances as a list: ``dx`` (a list, or point_dist's row) when the caller has them."""
+        if not len(self.rects):
+            return []
+        if dx is None:
+            return self.point_dist_list(x0, x1)
+        return dx if isinstance(dx, list) else np.asarray(dx).reshape(-1).tolist()
 
     def _batches(self, x: np.ndarray, u: np.ndarray, with_u: bool):
         """The two batches of candidates (the tiers' sizes, the candidates stacked): u itself
@@ -388,11 +392,7 @@ class SafetyFilter:
         x0, x1 = float(x[0]), float(x[1])
         u0, u1 = float(u[0]), float(u[1])
         gx, gy = self.goal_xy
-        if len(self.rects):
-            da = (self.point_dist_list(x0, x1) if dx is None
-                  else dx if isinstance(dx, list) else np.asarray(dx).reshape(-1).tolist())
-        else:
-            da = []
+        da = self._dist_list(x0, x1, dx)
         need = self.need
         top = need if comfort_need is None else max(need, comfort_need)
         need_in = need - REJECT_MARGIN
