@@ -409,3 +409,30 @@ def test_a_nan_control_is_searched_by_the_python_scan():
     assert (got[1] is None) == (want[1] is None)
     if got[1] is not None:
         assert np.array_equal(got[1], want[1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 100_000), ux=st.floats(-3, 3), uy=st.floats(-3, 3), comfort=st.floats(0.0, 0.6))
+def test_the_compiled_step_test_equals_admissible(seed, ux, uy, comfort):
+    """``step_check`` (the rollout loop's test of the held step) answers as ``admissible`` with
+    the hard distance and with ``comfort_need``'s, and returns the end point's distances."""
+    from dualmp.native import step_check
+
+    sc, x = _random_scene(seed)
+    f = SafetyFilter(sc, comfort=comfort)
+    n = _next(sc)(x, np.array([[ux, uy]]))
+    if not len(sc.obstacles) or not in_bounds(n, sc.bounds).all():
+        return  # the loop calls it for an end point in the workspace, with rectangles
+    dx = f.point_dist_list(float(x[0]), float(x[1]))
+    half = 0.5 * math.hypot(n[0, 0] - x[0], n[0, 1] - x[1])
+    ok, comfortable, db = step_check(float(x[0]), float(x[1]), float(n[0, 0]), float(n[0, 1]), half, dx, f._ch,
+                                     f._rects_c, f.need, comfort if comfort > 0 else None, sc.body_radius)
+    assert ok == bool(f.admissible(x, n, np.array([dx]))[0])
+    if ok:
+        assert db == f.point_dist(n)[0].tolist()
+        if comfort > 0:
+            assert comfortable == bool(f.admissible(x, n, np.array([dx]), need=f.comfort_need(dx))[0])
+        else:
+            assert comfortable is None
+    else:
+        assert comfortable is None and db is None
