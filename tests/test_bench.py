@@ -100,3 +100,27 @@ def test_bench_mpc_tail_pairs_the_variants_with_the_config_mpc(tmp_path, test_cf
     assert "| rescue_cap=False | LS | 1 |" in text and "| rescue_cap=False | all | 1 |" in text
     with pytest.raises(ValueError, match="must be a JSON object"):
         parse_variant("[1, 2]")
+
+
+def test_the_skip_predictor_skips_where_it_pays_and_nowhere_else():
+    """``fit_skip`` learns a feature that separates S1's finishes and skips the queries where
+    the S2 alone is cheaper than the arm; where a skip never pays, its threshold skips nothing."""
+    import numpy as np
+
+    from dualmp.bench.skip_predictor import fit_skip, instance_features
+
+    from s1_helpers import box_scenario
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(200, 5))
+    finished = X[:, 1] < 0.5  # a long detour: S1 does not finish alone
+    s2 = np.full(200, 100.0)
+    arm = np.where(finished, 10.0, 150.0)  # a failed attempt costs more than the S2 alone
+    model = fit_skip(X, finished, arm, s2)
+    skip = model.skip(X)
+    assert skip[~finished].mean() > 0.9 and skip[finished].mean() < 0.05
+    assert np.where(skip, s2, arm).sum() < arm.sum()
+    cheap = np.where(finished, 10.0, 90.0)  # the failed attempts are cheaper than S2: never skip
+    assert not fit_skip(X, finished, cheap, s2).skip(X).any()
+    f = instance_features(box_scenario(0))
+    assert f.shape == (5,) and np.isfinite(f).all() and f[1] >= 1.0  # a route is at least the straight line

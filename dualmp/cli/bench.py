@@ -23,6 +23,7 @@ TARGETS = {
     "ood": ("ood_threshold", "run_ood", False, True),
     "paired": ("paired_timing", "run_paired", True, True),
     "mpc-tail": ("mpc_tail", "run_mpc_tail", True, True),
+    "skip": ("skip_predictor", "run_skip", True, True),
 }
 
 
@@ -75,5 +76,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--portfolio-dir", default="data/portfolio", help="handover, quality, paired, s1-step: the "
                    "portfolio model tables (a dual configuration's step model, docs/dual.md)")
     s.add_argument("--demos-dir", default="data/demos", help="s1: bootstrap demonstrations")
+    s.add_argument("--fit-rows", help="skip: `bench paired` rows on the probe split, the predictor's fit")
+    s.add_argument("--rows", help="skip: `bench paired` rows on the eval split, reported")
     s.add_argument("--out", help="report (default reports/bench/{what}.md)")
     s.set_defaults(func=cmd_bench)
