@@ -99,22 +99,35 @@ def fit_skip(X: np.ndarray, finished: np.ndarray, arm_ms: np.ndarray, s2_ms: np.
     return model
 
 
-def _rows(path: Path, arm: str) -> pd.DataFrame:
-    df = pd.read_csv(path)
+def _rows(df: pd.DataFrame, path: Path, arm: str) -> pd.DataFrame:
+    """``arm``'s rows of a `dualmp bench paired` CSV, by family and instance."""
     if "arm" not in df or arm not in set(df["arm"]):
         raise ValueError(f"{path} has no rows of {arm} (a `dualmp bench paired` CSV of it is needed)")
-    return df[df["arm"] == arm]
+    return df[df["arm"] == arm].sort_values(["family", "instance_id"], kind="stable")
 
 
-def _features(rows: pd.DataFrame, instances_dir: str, split: str) -> np.ndarray:
-    out = []
-    for fam, g in rows.groupby("family", sort=False):
-        by_id = {s.instance_id: s for s in read_instances(Path(instances_dir) / fam / f"{split}.parquet")}
-        missing = sorted(set(g["instance_id"]) - set(by_id))
-        if missing:
-            raise ValueError(f"rows of {fam} name instances missing from its {split} split: {', '.join(missing[:3])}")
-        out.append(np.array([instance_features(by_id[i]) for i in g["instance_id"]]))
-    return np.concatenate(out)
+class _Features:
+    """Each instance's features, computed once (the arms of one CSV share their instances)."""
+
+    def __init__(self, instances_dir: str) -> None:
+        self.dir, self._done = Path(instances_dir), {}
+
+    def __call__(self, rows: pd.DataFrame, split: str) -> np.ndarray:
+        out = []
+        for fam, g in rows.groupby("family", sort=False):
+            key = (split, fam)
+            if key not in self._done:
+                scs = read_instances(self.dir / fam / f"{split}.parquet")
+                self._done[key] = {s.instance_id: s for s in scs}, {}
+            by_id, feats = self._done[key]
+            missing = sorted(set(g["instance_id"]) - set(by_id))
+            if missing:
+                raise ValueError(f"rows of {fam} name instances missing from its {split} split: {', '.join(missing[:3])}")
+            for i in g["instance_id"]:
+                if i not in feats:
+                    feats[i] = instance_features(by_id[i])
+            out.append(np.array([feats[i] for i in g["instance_id"]]))
+        return np.concatenate(out)
 
 
 def run_skip(a, cfg: dict, log=print) -> pd.DataFrame:
@@ -123,13 +136,14 @@ def run_skip(a, cfg: dict, log=print) -> pd.DataFrame:
         raise ValueError("bench skip needs --fit-rows (paired rows on the probe split) and --rows (on eval)")
     arms = list(a.variants or DEFAULT_VARIANTS)
     table, frames = [], []
+    fit_all, ev_all = pd.read_csv(a.fit_rows), pd.read_csv(a.rows)
+    features = _Features(a.instances_dir)
     for arm in arms:
-        fit = _rows(Path(a.fit_rows), arm).sort_values(["family", "instance_id"], kind="stable")
-        ev = _rows(Path(a.rows), arm).sort_values(["family", "instance_id"], kind="stable")
-        X_fit = _features(fit, a.instances_dir, "probe")
+        fit, ev = _rows(fit_all, Path(a.fit_rows), arm), _rows(ev_all, Path(a.rows), arm)
+        X_fit = features(fit, "probe")
         model = fit_skip(X_fit, fit["s1_alone"].to_numpy(bool), fit["arm_cpu_ms"].to_numpy(float),
                          fit["s2_cpu_ms"].to_numpy(float))
-        skip = model.skip(_features(ev, a.instances_dir, "eval"))
+        skip = model.skip(features(ev, "eval"))
         ev = ev.assign(skipped=skip, predictor_cpu_ms=np.where(skip, ev["s2_cpu_ms"], ev["arm_cpu_ms"]),
                        oracle_cpu_ms=np.where(ev["s1_alone"], ev["arm_cpu_ms"],
                                               np.minimum(ev["arm_cpu_ms"], ev["s2_cpu_ms"])))
