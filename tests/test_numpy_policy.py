@@ -122,3 +122,36 @@ def test_at_every_query_of_a_rollout_the_controls_equal_the_torch_model(tmp_path
         ctx, dyn, goal = (np.asarray(v, dtype=np.float32) for v in (f.ctx, f.dyn, f.goal))
         ref = _torch_delta_u(m, ctx, dyn, goal, sit)
         np.testing.assert_allclose(npp.delta_u(ctx, dyn, goal, npp.situation_bias(sit)), ref, rtol=0, atol=1e-6)
+
+
+def test_alternating_situations_and_a_situation_per_row_give_each_its_own_answer():
+    """The situation code is head 1's bias row, swapped when another code comes: two
+    scenarios queried in turn, and a batch with one code per row, each equal torch."""
+    m = _model(4)
+    npp = NumpyPolicy(m.state_dict(), m.cfg)
+    rng = np.random.default_rng(5)
+    (ctx, dyn, goal, sit_a), (_, _, _, sit_b) = _states(rng, 2, m.cfg), _states(rng, 2, m.cfg)
+    code_a, code_b = npp.situation_bias(sit_a), npp.situation_bias(sit_b)
+    for code, sit in ((code_a, sit_a), (code_b, sit_b), (code_a, sit_a)):
+        np.testing.assert_allclose(npp.delta_u(ctx, dyn, goal, code), _torch_delta_u(m, ctx, dyn, goal, sit),
+                                   rtol=0, atol=1e-6)
+    per_row = np.concatenate([code_a, code_b])
+    both = np.concatenate([sit_a, sit_b])
+    with torch.inference_mode():
+        ref = m.delta_u(m(torch.from_numpy(ctx), torch.from_numpy(both), torch.from_numpy(dyn),
+                          torch.from_numpy(goal))).numpy()
+    np.testing.assert_allclose(npp.delta_u(ctx, dyn, goal, per_row), ref, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(npp.delta_u(ctx[:1], dyn[:1], goal[:1], code_b),
+                               _torch_delta_u(m, ctx[:1], dyn[:1], goal[:1], sit_b), rtol=0, atol=1e-6)
+
+
+def test_the_input_views_are_what_run_reads():
+    """``inputs`` are the buffers ``run`` reads: features written there give delta_u's answer."""
+    m = _model(6)
+    npp = NumpyPolicy(m.state_dict(), m.cfg)
+    ctx, dyn, goal, sit = _states(np.random.default_rng(2), 3, m.cfg)
+    code = npp.situation_bias(sit)
+    c, d, g = npp.inputs(3)
+    assert npp.inputs(3)[0] is c and c.shape == ctx.shape and d.shape == dyn.shape and g.shape == goal.shape
+    c[...], d[...], g[...] = ctx, dyn, goal
+    np.testing.assert_array_equal(npp.run(code, 3), npp.delta_u(ctx, dyn, goal, code))

@@ -548,11 +548,8 @@ class NeuralPlanner:
             self.ood_profile = ckpt.get("ood")
         self._configure(options, int(hold or self.policy.cfg.hold), self.policy.cfg.context_len, settings)
         self.lookahead = self.policy.cfg.subgoal  # (ours) a route-conditioned model steers at a sub-goal
-        cfg = self.policy.cfg
-        # the network's float32 inputs, written by WindowFeatures
-        self._features = WindowFeatures(np.zeros((1, cfg.context_len, 2), dtype=np.float32),
-                                        np.zeros((1, cfg.dyn_dim), dtype=np.float32),
-                                        np.zeros((1, cfg.goal_dim), dtype=np.float32))
+        # WindowFeatures writes the features into the network's own float32 input buffers
+        self._features = WindowFeatures(*self.policy.inputs(1))
 
     def _configure(self, options: S1Options, hold: int, context_len: int, settings: LoopSettings | None) -> None:
         """The rollout loop's settings, shared by every S1 that runs through it."""
@@ -602,9 +599,9 @@ class NeuralPlanner:
 
     def _propose(self, prep: dict, hist: np.ndarray, u_prev, goal=None) -> tuple[float, float]:
         """``propose`` as two floats (u_prev and goal: arrays or pairs of floats).  The features
-        are written straight into fixed float32 buffers by ``WindowFeatures`` (bit-identical
-        to ``compute_features``, ~7×
-        faster); with ``trace`` on, by ``compute_features``."""
+        are written straight into the network's input buffers by ``WindowFeatures``
+        (bit-identical to ``compute_features``, ~7x faster); with ``trace`` on, by
+        ``compute_features``."""
         if self.trace is None:
             c, s = self._features(hist, prep["goal"][0] if goal is None else goal, prep["coef_list"], prep["static"][0])
         else:
@@ -615,8 +612,7 @@ class NeuralPlanner:
             np.copyto(self._features.dyn, f.dyn)
             np.copyto(self._features.goal, f.goal)
             c, s = float(f.heading[0, 0]), float(f.heading[0, 1])
-        w = self._features
-        du = self.policy.delta_u(w.ctx, w.dyn, w.goal, prep["sit_bias"])[0].tolist()
+        du = self.policy.run(prep["sit_bias"])[0].tolist()
         return u_prev[0] + c * du[0] - s * du[1], u_prev[1] + s * du[0] + c * du[1]
 
     # ------------------------------------------------------------ rollout
