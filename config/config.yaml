@@ -157,15 +157,16 @@ s1:
 
 # Evaluation of every configuration of the registry below on the eval split.
 evaluate:
-  # jobs per (family, configuration). One on a 2-core machine: 138 jobs keep both cores
-  # busy, and every job more costs a process start (~3 s: Python, CasADi, torch, the
-  # model); the SLURM profile sets 8, so a cluster runs the shards at once
-  shards: 1
-  # true: one job per family solves every configuration in turn (that job is the one
-  # shard: shards, the SLURM profile's too, is then 1; the tiny config, where a
-  # configuration's solves take less than its process start). A changed
-  # configuration then reruns the family's whole evaluation.
-  per_family: false
+  # true: one job per (family, shard) solves every configuration of the registry,
+  # instance by instance, alternating which runs first, so each dual arm's time is
+  # paired with its S2's in one process (the tables' ratios are paired timings); a
+  # changed configuration then reruns the family's whole evaluation. false: one job
+  # per (family, configuration, shard), timed apart (docs/workflow.md)
+  per_family: true
+  # jobs per family (per_family) or per (family, configuration); at most one per eval
+  # instance. 4 keeps both cores of a 2-core machine busy (LSM's shards are the
+  # longest); the SLURM profile sets 8, so a cluster runs them at once
+  shards: 4
 
 # The configuration registry (dualmp/configurations.py, docs/configurations.md):
 # every planner the workflow evaluates and the tables show, declared once.

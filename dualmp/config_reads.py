@@ -43,6 +43,8 @@ READS: dict[str, tuple[str, ...]] = {
     # every stage as NN of the registry (solve's reads)
     "continual-probe": ("robot", "s2.timeout_s", *REGISTRY),
     "portfolio": ("robot",),
+    # with --eval-counts: the studies' eval_count (the registry)
+    "gather": REGISTRY,
     # with --variant: that model variant's architecture overrides (dualmp.learning.variants)
     "train": ("s1.train", "s1.variants.{variant}"),
     "train --init": _SECTION,  # epochs, lr and the replay share of a fine-tuning

@@ -206,6 +206,46 @@ def test_solve_and_gather_first_n(tmp_path, root, capsys):
     assert exc.value.code == 2 and "must be at least 1" in capsys.readouterr().err
 
 
+def test_gather_joins_every_planner_of_a_paired_evaluation(tmp_path, root, capsys):
+    """`gather --planner A B --eval-counts`: the shards of one paired evaluation (every
+    planner in each shard's job) give each planner's file in instance order, a study's on
+    its first eval_count instances, with the rows each planner's own solve gives."""
+    over = tmp_path / "study.yaml"
+    over.write_text("configurations:\n  CBF-first2:\n    label: CBF (first 2)\n    eval_count: 2\n"
+                    "    s2: {planner: cbf}\n")
+    cfgs = [str(root / "config/config.yaml"), str(root / "config/test.yaml"), str(over)]
+    inst = tmp_path / "eval.parquet"
+    assert main(["instances", "--family", "LS", "--split", "eval", "--config", *cfgs, "--out", str(inst)]) == 0
+    names = ["CBF", "CBF-first2"]
+    for k in range(2):
+        assert main(["solve", "--instances", str(inst), "--planner", *names, "--eval-counts", "--shard", f"{k}/2",
+                     "--config", *cfgs, "--out", str(tmp_path / f"{{planner}}_{k}.parquet"),
+                     "--trajectories", str(tmp_path / f"t_{{planner}}_{k}.parquet")]) == 0
+    shards = [str(tmp_path / f"{{planner}}_{k}.parquet") for k in range(2)]
+    trajs = [str(tmp_path / f"t_{{planner}}_{k}.parquet") for k in range(2)]
+    assert main(["gather", "--instances", str(inst), "--planner", *names, "--eval-counts", "--config", *cfgs,
+                 "--results", *shards, "--out", str(tmp_path / "g_{planner}.parquet"),
+                 "--trajectories", *trajs, "--trajectories-out", str(tmp_path / "gt_{planner}.parquet")]) == 0
+    timing = ["runtime_ms", "s1_ms", "s2_ms", "cpu_ms"]
+    for name, n in (("CBF", 3), ("CBF-first2", 2)):
+        got = pd.read_parquet(tmp_path / f"g_{name}.parquet")
+        assert list(got["instance_id"]) == [f"LS-eval-{i:04d}" for i in range(n)]
+        assert list(pd.read_parquet(tmp_path / f"gt_{name}.parquet")["instance_id"]) == list(got["instance_id"])
+        alone = tmp_path / f"alone_{name}.parquet"
+        assert main(["solve", "--instances", str(inst), "--planner", name, "--eval-counts", "--config", *cfgs,
+                     "--out", str(alone)]) == 0
+        assert_frame_equal(got.drop(columns=timing), pd.read_parquet(alone).drop(columns=timing), check_dtype=False)
+    capsys.readouterr()
+    assert main(["gather", "--instances", str(inst), "--planner", *names, "--results", *shards,
+                 "--out", str(tmp_path / "one.parquet")]) == 2
+    assert "--out must hold {planner}" in capsys.readouterr().err
+    # without --eval-counts the study's shards lack the third instance: named, nothing written
+    assert main(["gather", "--instances", str(inst), "--planner", *names, "--results", *shards,
+                 "--out", str(tmp_path / "x_{planner}.parquet")]) == 2
+    assert "1 missing ['LS-eval-0002']" in capsys.readouterr().err
+    assert not (tmp_path / "x_CBF-first2.parquet").exists()
+
+
 def test_continual_probe_solves_every_stage_as_solve_does(tmp_path, root, checkpoint, capsys):
     """`continual-probe`: each stage's rows are the ones `solve --planner NN --model` gives
     with that stage's checkpoint (non-timing columns), and probe.parquet stacks the stages

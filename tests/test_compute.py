@@ -75,10 +75,11 @@ def test_classify_and_machine(test_cfg):
     cfg = {**test_cfg, "families": ["LS"], "evaluate": {"shards": 2, "per_family": False}}
     assert classify("eval/LS/DMP-MPC/shard_1.tsv", cfg, ["DMP-MPC"]).stage == "evaluation: DMP-MPC"
     assert classify("eval/LS/DMP-MPC/shard_2.tsv", cfg, ["DMP-MPC"]) is None
-    assert classify("eval/LS/all.tsv", cfg, ["DMP-MPC"]) is None  # a per-family job of another run
-    # evaluate.per_family: one job per family counts, the shards of another run do not
-    per = {**cfg, "evaluate": {"shards": 1, "per_family": True}}
-    assert classify("eval/LS/all.tsv", per, ["DMP-MPC"]).stage == f"evaluation: {EVERY_CONFIGURATION}"
+    assert classify("eval/LS/all/shard_0.tsv", cfg, ["DMP-MPC"]) is None  # a per-family job of another run
+    # evaluate.per_family: one job per (family, shard) counts, a configuration's own jobs do not
+    per = {**cfg, "evaluate": {"shards": 2, "per_family": True}}
+    assert classify("eval/LS/all/shard_1.tsv", per, ["DMP-MPC"]).stage == f"evaluation: {EVERY_CONFIGURATION}"
+    assert classify("eval/LS/all/shard_2.tsv", per, ["DMP-MPC"]) is None
     assert classify("eval/LS/DMP-MPC/shard_0.tsv", per, ["DMP-MPC"]) is None
     assert classify("reports/whatever.tsv", cfg, []) is None
     m = machine()

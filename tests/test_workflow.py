@@ -352,12 +352,13 @@ def test_all_end_to_end_two_families(e2e_run, root, test_cfg):
     for caption in ("Visualising Trajectory Quality", "appendix_compute", "log axis", "Wilson 95 % intervals",
                     "dual-process motion planning, reproduced"):
         assert caption in page, caption
-    # the tiny config's one evaluation job per family (evaluate.per_family) gives every
-    # configuration the rows its shards gave, in one process per family
+    # the paired evaluation (evaluate.per_family: one job per (family, shard) solving every
+    # configuration) gives every configuration the rows its own jobs gave
     before = {(f, p): pd.read_parquet(tmp_path / f"data/results/{f}/{p}.parquet") for f in ("LS", "BT") for p in planners}
-    per_family = ("--config", "evaluate={shards: 1, per_family: true}")
+    per_family = ("--config", "evaluate={shards: 2, per_family: true}")
     dry = " ".join(_snake(tmp_path, "-n", "results", *cfgs, *per_family).stdout.split())
-    assert "evaluate_family 2" in dry and "evaluate_shard" not in dry and "train_base" not in dry, dry[-1500:]
+    assert "evaluate_family 4" in dry and "evaluate_shard" not in dry and "train_base" not in dry, dry[-1500:]
+    assert "gather_family 2" in dry and "gather_eval" not in dry, dry[-1500:]
     _snake(tmp_path, "-j2", "results", *cfgs, *per_family)
     for (f, p), rows in before.items():
         again = pd.read_parquet(tmp_path / f"data/results/{f}/{p}.parquet")

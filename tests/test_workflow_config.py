@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import yaml
 
+from dualmp.config import merge
 from dualmp.families import FAMILIES
 
 from conftest import ROOT
@@ -137,7 +138,7 @@ def test_slurm_profile_dry_run_sizes_every_heavy_job(wf, name):
     pytest.importorskip("snakemake_executor_plugin_slurm")
     proc = _snake(wf, "-n", "all", "--workflow-profile", "profiles/slurm", "--configfile", f"config/{name}")
     jobs = re.findall(r"rule (\w+):\n(?:.*\n)*?\s*resources: ([^\n]*)", proc.stdout)
-    local = {"demos", "gather_eval", "table4", "tables", "families_figure", "all"}
+    local = {"demos", "gather_eval", "gather_family", "table4", "tables", "families_figure", "all"}
     heavy = [(rule, res) for rule, res in jobs if rule not in local]
     stats = proc.stdout.split("Job stats:", 1)[1].split("total", 1)[0]
     counts = {m[0]: int(m[1]) for m in re.findall(r"^(\w+)\s+(\d+)$", stats, re.M)}
@@ -147,8 +148,12 @@ def test_slurm_profile_dry_run_sizes_every_heavy_job(wf, name):
         assert "cpus_per_task=1" in res, (rule, res)  # the rule's threads
     assert "Group job instances" in proc.stdout  # the instance sets go to the cluster in groups
     cfg = yaml.safe_load((wf / f"config/{name}").read_text())
-    if cfg.get("evaluate", {}).get("per_family"):
-        assert counts["evaluate_family"] == len(cfg.get("families", FAMILIES)) and "evaluate_shard" not in counts
+    merged = merge(yaml.safe_load((wf / "config/config.yaml").read_text()), cfg)
+    n_fam = len(merged["families"])
+    shards = min(8, merged["splits"]["eval"]["count"])  # the profile's 8, at most one per eval instance
+    if merged["evaluate"]["per_family"]:  # one job per (family, shard) solves every configuration
+        assert counts["evaluate_family"] == shards * n_fam and "evaluate_shard" not in counts
+        assert counts["gather_family"] == n_fam and "gather_eval" not in counts
     else:  # the profile's 8 shards per (family, configuration)
         assert counts["evaluate_shard"] == 8 * counts["gather_eval"]
 

@@ -157,23 +157,40 @@ def cmd_portfolio(a: argparse.Namespace) -> None:
 
 
 def cmd_gather(a: argparse.Namespace) -> None:
-    """Concatenate shards in instance order; every instance exactly once."""
+    """Concatenate shards in instance order; every instance exactly once.  With several
+    planners (one paired evaluation's shards) each planner's, its paths holding {planner}."""
     import pandas as pd
 
     from ..scenario import read_instances, read_table
     from ..solve import unshard
 
-    ids = [s.instance_id for s in read_instances(a.instances)][:a.first]  # [:None] is all of them
-    for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
-        if not inputs:
-            continue
-        df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in inputs], ignore_index=True)
-        try:
-            df = unshard(df, ids, what, a.instances)
-        except ValueError as exc:
-            raise CLIError(str(exc)) from None
-        _write_parquet(df, out)
-        _log(f"gathered {len(df)} {what} rows -> {out}")
+    names = a.planner or [None]
+    if a.planner:
+        bad = [f"--{k}" for k, v in (("results", a.results), ("out", [a.out]), ("trajectories", a.trajectories),
+                                     ("trajectories-out", [a.trajectories_out])) if v and any(
+                                         p is not None and "{planner}" not in p for p in v)]
+        if bad:
+            raise CLIError(f"with --planner, {' and '.join(bad)} must hold {{planner}}")
+    reg = _registry(load_config(a.config)) if a.eval_counts else {}
+    every = [s.instance_id for s in read_instances(a.instances)]
+    for name in names:
+        first = a.first
+        conf = reg.get(name)
+        if conf is not None and conf.eval_count is not None:
+            first = conf.eval_count if first is None else min(first, conf.eval_count)
+        ids = every[:first]  # [:None] is all of them
+        for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
+            if not inputs:
+                continue
+            paths = [_fill(p, planner=name) if name else p for p in inputs]
+            df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in paths], ignore_index=True)
+            try:
+                df = unshard(df, ids, what, a.instances)
+            except ValueError as exc:
+                raise CLIError(str(exc)) from None
+            dest = _fill(out, planner=name) if name else out
+            _write_parquet(df, dest)
+            _log(f"gathered {len(df)} {what} rows -> {dest}")
 
 
 def cmd_cross_family_solve(a: argparse.Namespace) -> None:
@@ -294,6 +311,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--trajectories", nargs="+", help="trajectory shards (dualmp solve --trajectories)")
     s.add_argument("--trajectories-out", help="gathered trajectories Parquet")
     s.add_argument("--first", type=_positive_int, help="the shards cover only the first N instances (dualmp solve --first)")
+    s.add_argument("--planner", nargs="+", help="several planners' shards of one paired evaluation (dualmp solve "
+                                                "--planner A B ...): every path holds {planner}")
+    s.add_argument("--eval-counts", action="store_true",
+                   help="a configuration with an eval_count N in the registry (a study) covers only the first N "
+                        "instances, as dualmp solve --eval-counts solved it")
+    s.add_argument("--config", nargs="+", help=CONFIG_HELP + ": the registry, for --eval-counts")
     s.set_defaults(func=cmd_gather)
 
     s = sub.add_parser("cross-family-solve", help="the generalisation matrix: one S1 on the first "

@@ -32,7 +32,7 @@ LIBRARIES = ("dualmp", "numpy", "pandas", "pyarrow", "torch", "casadi", "qpsolve
 STAGE_ORDER = ("instances", "bootstrap", "S1 base training", "DAgger relabel", "DAgger fine-tuning",
                "evaluation", "continual relabel", "continual fine-tuning", "continual probes")
 
-EVERY_CONFIGURATION = "every configuration (one job per family)"  # evaluate.per_family
+EVERY_CONFIGURATION = "every configuration (one job per family and shard)"  # evaluate.per_family
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,8 @@ _PATTERNS = (  # benchmarks/<pattern> -> stage, with the groups family and detai
     (r"models/(?P<family>[^/]+)/(?P<detail>[^/]+)/base\.tsv", "S1 base training"),
     (r"models/(?P<family>[^/]+)/(?P<detail>[^/]+)/dagger(?P<round>\d+)\.tsv", "DAgger fine-tuning"),
     (r"dagger/(?P<family>[^/]+)/(?P<detail>[^/]+)/round(?P<round>\d+)\.tsv", "DAgger relabel"),
+    # a configuration's shard, or (detail "all", evaluate.per_family) every configuration's
     (r"eval/(?P<family>[^/]+)/(?P<detail>[^/]+)/shard_(?P<shard>\d+)\.tsv", "evaluation"),
-    (r"eval/(?P<family>[^/]+)/(?P<detail>all)\.tsv", "evaluation"),  # evaluate.per_family
     (r"continual/(?P<family>[^/]+)/(?P<detail>[^/]+)/relabel_block(?P<block>\d+)\.tsv", "continual relabel"),
     (r"continual/(?P<family>[^/]+)/(?P<detail>[^/]+)/train_block(?P<block>\d+)\.tsv", "continual fine-tuning"),
     # one job probes every stage of a (family, teacher)
@@ -73,14 +73,13 @@ def classify(rel: str, cfg: dict, planners: Sequence[str]) -> Job | None:
         g = m.groupdict()
         if g["family"] not in fams:
             return None
-        if stage == "evaluation" and g.get("shard") is None:  # one job per family, every configuration
-            if not (cfg["evaluate"].get("per_family") and shards == 1):
+        if stage == "evaluation":
+            per_family = bool(cfg["evaluate"].get("per_family"))
+            if int(g["shard"]) >= shards or per_family != (g["detail"] == "all"):
                 return None
-            stage = f"evaluation: {EVERY_CONFIGURATION}"
-        elif stage == "evaluation":
-            if cfg["evaluate"].get("per_family") or g["detail"] not in planners or int(g["shard"]) >= shards:
+            if not per_family and g["detail"] not in planners:
                 return None
-            stage = f"evaluation: {g['detail']}"
+            stage = f"evaluation: {EVERY_CONFIGURATION if per_family else g['detail']}"
         elif stage == "bootstrap" and int(g["shard"]) >= boot:
             return None
         elif stage.startswith("DAgger") and not 1 <= int(g["round"]) <= rounds:

@@ -13,9 +13,9 @@ default-resources:
   mem_mb: 1000
   runtime: 30                  # minutes
   cpus_per_task: threads       # what sbatch gets: the rule's threads (printed by a dry run)
-# more, shorter evaluation jobs than on one machine (config/config.yaml: evaluate.shards;
-# a config's evaluate.per_family wins, one job per family); a --config on the command
-# line replaces this line, so repeat it there
+# more, shorter evaluation jobs than on one machine (config/config.yaml: evaluate.shards,
+# at most one per eval instance); a --config on the command line replaces this line,
+# so repeat it there
 config:
   - "evaluate={shards: 8}"
 retries: 2                     # transient node or file-system failures; runtime doubles per attempt

@@ -40,7 +40,8 @@ for _c in REGISTRY.values():
         VARIANT_MODELS[_key] = max(VARIANT_MODELS.get(_key, 0), paths.stage_round(_c.s1.stage))
 PLANNERS = list(REGISTRY)  # every configuration is evaluated, in the registry's order (the tables' rows)
 BOOT_SHARDS = int(config["s2"]["bootstrap_shards"])
-EVAL_SHARDS = int(config["evaluate"]["shards"])
+# no more shards than eval instances (the SLURM profile's 8 meeting the tiny config's 3)
+EVAL_SHARDS = max(1, min(int(config["evaluate"]["shards"]), int(config["splits"]["eval"]["count"])))
 EVAL_PER_FAMILY = bool(config["evaluate"].get("per_family", False))
 # one shard (the default on this machine): evaluate_shard writes the gathered files
 # itself, and no gather job pays a process start per (family, configuration)

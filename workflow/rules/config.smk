@@ -4,8 +4,7 @@
 #  2. the merged config is checked strictly against the schema, so a misspelt
 #     key anywhere fails here, at DAG build, naming the key and the closest
 #     valid spelling;
-#  3. evaluate.per_family sets evaluate.shards to 1 (one job per family);
-#  4. it is written once as JSON under logs/config/, named by its content, and
+#  3. it is written once as JSON under logs/config/, named by its content, and
 #     every step reads that file (RUN_CONFIG), so what a step sees is exactly
 #     what this run merged, overrides included.
 import hashlib
@@ -73,10 +72,6 @@ config.update(_ordered)
 _problems = problems(config)  # dualmp.config: the schema the package ships (workflow/schemas/, linked)
 if _problems:
     raise ValueError("dualmp: the config is invalid:\n  " + "\n  ".join(_problems))
-# evaluate.per_family's one job per family is one shard: it wins over evaluate.shards
-# (the SLURM profile's `evaluate={shards: 8}` meeting config/test.yaml's per_family)
-if config["evaluate"].get("per_family"):
-    config["evaluate"]["shards"] = 1
 
 
 class RunConfig:

@@ -85,16 +85,18 @@ def _registry_kinds():
     return [planner_kind(SimpleNamespace(planner=p)) for p in REGISTRY]
 
 
-def family_solve_runtime(split):
-    """One job solving every configuration of the registry on a family's split in turn
-    (evaluate.per_family): one start-up, then each configuration's solves."""
+def family_solve_runtime(split, shards):
+    """One job solving every configuration of the registry on a shard of a family's
+    split (evaluate.per_family): one start-up, then each configuration's solves (a
+    study's on its first eval_count instances only)."""
 
     def runtime(wildcards, attempt):
-        kinds = _registry_kinds()
-        n = _count(split)
-        s = _startup(any(k in ("MPC", "DMP") for k in kinds))
-        for k in kinds:
-            s += n * SOLVE_S[k] * _factor(wildcards.family) + (timeouts_s(n) if k != "NN" else 0)
+        n = _per_shard(split, shards)
+        s = _startup(any(k in ("MPC", "DMP") for k in _registry_kinds()))
+        for p in REGISTRY:
+            k, first = planner_kind(SimpleNamespace(planner=p)), REGISTRY[p].eval_count
+            m = n if first is None else min(n, math.ceil(first / max(int(shards), 1)))
+            s += m * SOLVE_S[k] * _factor(wildcards.family) + (timeouts_s(m) if k != "NN" else 0)
         return runtime_min(s, attempt)
 
     return runtime
@@ -169,8 +171,8 @@ def generalise_runtime(families, n):
 
 
 # The small jobs (seconds each: joining shards, tables, pictures) run in the
-# main Snakemake process's machine; a cluster never queues them (gather_eval:
-# evaluate.smk, which defines it only for sharded evaluation).
+# main Snakemake process's machine; a cluster never queues them (gather_family and
+# gather_eval: evaluate.smk, which defines them only for sharded evaluation).
 localrules:
     demos,
     portfolio_model,

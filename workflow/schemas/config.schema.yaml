@@ -426,7 +426,7 @@ properties:
     required: [shards]
     properties:
       shards: {type: integer, minimum: 1}
-      # one job per family solving every configuration in turn (needs shards: 1)
+      # one job per (family, shard) solving every configuration, instance by instance
       per_family: {type: boolean}
   configurations:
     type: object
