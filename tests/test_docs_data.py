@@ -134,7 +134,8 @@ def test_cli_writes_checks_and_rewrites(root, tmp_path, capsys):
     assert main(["findings", "--docs", str(doc), "--root", str(tmp_path), "--check"]) == 2
     assert "DMP-MPC.success_pct reads '?'" in capsys.readouterr().err
     assert main(["findings", "--docs", str(doc), "--root", str(tmp_path)]) == 0
-    assert "-->95.5 [93.8, 97.0]<!--" in doc.read_text()
+    f = findings.derive_findings(tables)["DMP-MPC.success_pct"]  # the committed table's number, with its CI
+    assert f"-->{f['value']:.1f} [{f['lo']:.1f}, {f['hi']:.1f}]<!--" in doc.read_text()
     assert main(["findings", "--docs", str(doc), "--root", str(tmp_path), "--check"]) == 0
     assert main(["findings"]) == 2
     assert "nothing to do" in capsys.readouterr().err
