@@ -6,7 +6,7 @@ import pytest
 import torch
 from hypothesis import given, settings, strategies as st
 
-from dualmp.learning.architecture import ModelConfig
+from dualmp.learning.architecture import ModelConfig, layer_shapes
 from dualmp.learning.features import situation_grid
 from dualmp.learning.model import S1Policy
 from dualmp.learning.numpy_policy import NumpyPolicy
@@ -155,3 +155,28 @@ def test_the_input_views_are_what_run_reads():
     assert npp.inputs(3)[0] is c and c.shape == ctx.shape and d.shape == dyn.shape and g.shape == goal.shape
     c[...], d[...], g[...] = ctx, dyn, goal
     np.testing.assert_array_equal(npp.run(code, 3), npp.delta_u(ctx, dyn, goal, code))
+
+
+@pytest.mark.parametrize("cfg", [ModelConfig(), ModelConfig(conv_channels=(8, 16, 12), kernel=5, sit_width=16,
+                                                            dyn_width=8, goal_width=4, hidden=32)])
+def test_the_layer_shapes_are_the_torch_modules(cfg):
+    assert layer_shapes(cfg) == {k: tuple(v.shape) for k, v in S1Policy(cfg).state_dict().items()}
+
+
+def test_a_checkpoint_of_another_layout_fails_in_one_line_naming_the_file(tmp_path):
+    """Weights that do not fit the checkpoint's own model config (another network layout),
+    or a layer missing, fail at load with the file and the first tensors named."""
+    ckpt = make_checkpoint(_model(0), {}, {})
+    ckpt["model_config"]["conv_channels"] = [32, 64, 64]
+    path = tmp_path / "old.pt"
+    save_checkpoint(ckpt, path)
+    with pytest.raises(ValueError) as exc:
+        NeuralPlanner(str(path), s1_options())
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: not an S1 checkpoint of this network layout")
+    assert "conv1.weight (64, 2, 3) (the model config wants (32, 2, 3))" in msg and "and 4 more" in msg
+    ckpt = make_checkpoint(_model(0), {}, {})
+    del ckpt["state_dict"]["head2.bias"]
+    save_checkpoint(ckpt, path)
+    with pytest.raises(ValueError, match="old.pt: not an S1 checkpoint of this network layout: the S1 state dict lacks head2.bias"):
+        NeuralPlanner(str(path), s1_options())

@@ -42,3 +42,21 @@ class ModelConfig:
 
 
 NORM_KEYS = ("ctx_mean", "ctx_std", "dyn_mean", "dyn_std", "goal_mean", "goal_std", "du_mean", "du_std")
+
+
+def layer_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
+    """The shape of every tensor of the S1 network's state dict under ``cfg`` (the layers
+    of ``model.S1Policy`` and its normalisation buffers), for checking a checkpoint's
+    weights without torch (tests/test_numpy_policy.py holds them to the torch module's)."""
+    c1, c2, c3 = cfg.conv_channels
+    k, L = cfg.kernel, cfg.context_len
+    shapes: dict[str, tuple[int, ...]] = {}
+    for name, (n_in, n_out) in {"conv1": (2, c1), "conv2": (c1, c2), "conv3": (c2, c3)}.items():
+        shapes[f"{name}.weight"], shapes[f"{name}.bias"] = (n_out, n_in, k), (n_out,)
+    for name, (n_in, n_out) in {"sit": (cfg.grid_n * cfg.grid_n, cfg.sit_width), "dyn": (cfg.dyn_dim, cfg.dyn_width),
+                                "goal": (cfg.goal_dim, cfg.goal_width), "head1": (cfg.head_in, cfg.hidden),
+                                "head2": (cfg.hidden, cfg.hidden), "head3": (cfg.hidden, 2)}.items():
+        shapes[f"{name}.weight"], shapes[f"{name}.bias"] = (n_out, n_in), (n_out,)
+    for name, shape in (("ctx", (L, 2)), ("dyn", (cfg.dyn_dim,)), ("goal", (cfg.goal_dim,)), ("du", (2,))):
+        shapes[f"{name}_mean"] = shapes[f"{name}_std"] = shape
+    return shapes

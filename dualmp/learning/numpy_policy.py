@@ -38,7 +38,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .architecture import NORM_KEYS, ModelConfig
+from .architecture import NORM_KEYS, ModelConfig, layer_shapes
 
 _LAYERS = ("conv1", "conv2", "conv3", "sit", "dyn", "goal", "head1", "head2", "head3")
 
@@ -70,6 +70,11 @@ class NumpyPolicy:
         missing += [k for k in NORM_KEYS if k not in sd]
         if missing:
             raise ValueError(f"the S1 state dict lacks {', '.join(missing)}")
+        wrong = [f"{k} {tuple(sd[k].shape)} (the model config wants {want})"
+                 for k, want in layer_shapes(cfg).items() if tuple(sd[k].shape) != want]
+        if wrong:
+            more = f"; and {len(wrong) - 3} more" if len(wrong) > 3 else ""
+            raise ValueError(f"the S1 weights do not fit the checkpoint's model config: {'; '.join(wrong[:3])}{more}")
         k, L = cfg.kernel, cfg.context_len
         f64 = np.float64
         self._conv1 = _dense_conv(sd["conv1.weight"].astype(f64), sd["conv1.bias"].astype(f64),

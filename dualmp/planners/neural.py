@@ -544,7 +544,12 @@ class NeuralPlanner:
             self.policy = NumpyPolicy(model.state_dict(), model.cfg)
         else:  # a checkpoint file (read without torch) or a checkpoint dict
             ckpt = read_checkpoint(model) if isinstance(model, (str, Path)) else model
-            self.policy = NumpyPolicy.from_checkpoint(ckpt)
+            try:
+                self.policy = NumpyPolicy.from_checkpoint(ckpt)
+            except (ValueError, KeyError, TypeError) as exc:  # another network layout: name the file
+                if not isinstance(model, (str, Path)):
+                    raise
+                raise ValueError(f"{model}: not an S1 checkpoint of this network layout: {exc}") from None
             self.ood_profile = ckpt.get("ood")
         self._configure(options, int(hold or self.policy.cfg.hold), self.policy.cfg.context_len, settings)
         self.lookahead = self.policy.cfg.subgoal  # (ours) a route-conditioned model steers at a sub-goal
