@@ -65,6 +65,25 @@ def _fill(template: str | None, **fields: str) -> str | None:
     return template
 
 
+def _lacking_planner(**paths) -> list[str]:
+    """The options (``--name``) whose paths do not all hold {planner}: a run of several
+    planners needs one file per planner.  Each value is a path, a list of them, or None."""
+    out = []
+    for name, v in paths.items():
+        vs = [v] if isinstance(v, str) else list(v or [])
+        if any("{planner}" not in p for p in vs):
+            out.append("--" + name.replace("_", "-"))
+    return out
+
+
+def _first_n(conf, first: int | None, eval_counts: bool) -> int | None:
+    """How many leading instances a configuration covers: ``--first``, and with
+    ``--eval-counts`` at most a study's eval_count (None: all of them)."""
+    if eval_counts and conf is not None and conf.eval_count is not None:
+        return conf.eval_count if first is None else min(first, conf.eval_count)
+    return first
+
+
 def _model_file(template: str | None, conf) -> str | None:
     """The checkpoint of ``conf``'s S1 from a --model path or template.  {model} is the model's
     directory name (the teacher, or teacher-variant); a template of {teacher} alone names the
@@ -94,8 +113,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
     if len(set(a.planner)) < len(a.planner):
         raise CLIError(f"--planner names a planner twice: {' '.join(a.planner)}")
     if many:
-        bad = [f"--{k}" for k, v in (("out", a.out), ("trajectories", a.trajectories))
-               if v is not None and "{planner}" not in v]
+        bad = _lacking_planner(out=a.out, trajectories=a.trajectories)
         if bad:
             raise CLIError(f"with several planners, {' and '.join(bad)} must hold {{planner}} "
                            f"(e.g. --out data/results/LS/{{planner}}.parquet)")
@@ -112,9 +130,7 @@ def cmd_solve(a: argparse.Namespace) -> None:
         if conf is not None and isinstance(conf.s1, S1Spec):  # an S1 network (not the route follower)
             model = _model_file(a.model, conf)
         planner, config_hash = _build_planner(name, cfg, model, a.portfolio, reg)
-        first = a.first
-        if a.eval_counts and conf is not None and conf.eval_count is not None:
-            first = conf.eval_count if first is None else min(first, conf.eval_count)
+        first = _first_n(conf, a.first, a.eval_counts)
         if hasattr(planner, "prepare"):
             t = planner.prepare()
             _log(f"{name}: one-off solver build {t:.2f} s (not charged to any instance)")
@@ -164,33 +180,26 @@ def cmd_gather(a: argparse.Namespace) -> None:
     from ..scenario import read_instances, read_table
     from ..solve import unshard
 
-    names = a.planner or [None]
     if a.planner:
-        bad = [f"--{k}" for k, v in (("results", a.results), ("out", [a.out]), ("trajectories", a.trajectories),
-                                     ("trajectories-out", [a.trajectories_out])) if v and any(
-                                         p is not None and "{planner}" not in p for p in v)]
+        bad = _lacking_planner(results=a.results, out=a.out, trajectories=a.trajectories,
+                               trajectories_out=a.trajectories_out)
         if bad:
             raise CLIError(f"with --planner, {' and '.join(bad)} must hold {{planner}}")
     reg = _registry(load_config(a.config)) if a.eval_counts else {}
     every = [s.instance_id for s in read_instances(a.instances)]
-    for name in names:
-        first = a.first
-        conf = reg.get(name)
-        if conf is not None and conf.eval_count is not None:
-            first = conf.eval_count if first is None else min(first, conf.eval_count)
-        ids = every[:first]  # [:None] is all of them
+    for name in a.planner or [None]:
+        fill = (lambda p: p) if name is None else (lambda p, name=name: _fill(p, planner=name))
+        ids = every[:_first_n(reg.get(name), a.first, a.eval_counts)]  # [:None] is all of them
         for inputs, out, what in ((a.results, a.out, "result"), (a.trajectories, a.trajectories_out, "trajectory")):
             if not inputs:
                 continue
-            paths = [_fill(p, planner=name) if name else p for p in inputs]
-            df = pd.concat([read_table(p, ("instance_id", "planner"), what) for p in paths], ignore_index=True)
+            df = pd.concat([read_table(fill(p), ("instance_id", "planner"), what) for p in inputs], ignore_index=True)
             try:
                 df = unshard(df, ids, what, a.instances)
             except ValueError as exc:
                 raise CLIError(str(exc)) from None
-            dest = _fill(out, planner=name) if name else out
-            _write_parquet(df, dest)
-            _log(f"gathered {len(df)} {what} rows -> {dest}")
+            _write_parquet(df, fill(out))
+            _log(f"gathered {len(df)} {what} rows -> {fill(out)}")
 
 
 def cmd_cross_family_solve(a: argparse.Namespace) -> None:

@@ -38,9 +38,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .architecture import NORM_KEYS, ModelConfig, layer_shapes
+from .architecture import ModelConfig, layer_shapes
 
-_LAYERS = ("conv1", "conv2", "conv3", "sit", "dyn", "goal", "head1", "head2", "head3")
+_LINEAR = ("sit", "dyn", "goal", "head1", "head2", "head3")
 
 
 def _array(v) -> np.ndarray:
@@ -66,12 +66,12 @@ class NumpyPolicy:
         if cfg.kernel % 2 != 1:
             raise ValueError(f"kernel must be odd (same-length convolutions), got {cfg.kernel}")
         sd = {k: _array(v) for k, v in state_dict.items()}
-        missing = [f"{n}.{p}" for n in _LAYERS for p in ("weight", "bias") if f"{n}.{p}" not in sd]
-        missing += [k for k in NORM_KEYS if k not in sd]
+        shapes = layer_shapes(cfg)
+        missing = [k for k in shapes if k not in sd]
         if missing:
             raise ValueError(f"the S1 state dict lacks {', '.join(missing)}")
         wrong = [f"{k} {tuple(sd[k].shape)} (the model config wants {want})"
-                 for k, want in layer_shapes(cfg).items() if tuple(sd[k].shape) != want]
+                 for k, want in shapes.items() if tuple(sd[k].shape) != want]
         if wrong:
             more = f"; and {len(wrong) - 3} more" if len(wrong) > 3 else ""
             raise ValueError(f"the S1 weights do not fit the checkpoint's model config: {'; '.join(wrong[:3])}{more}")
@@ -86,7 +86,7 @@ class NumpyPolicy:
         for n in ("conv2", "conv3"):
             w = sd[f"{n}.weight"]
             self._conv.append(_with_bias(w.transpose(2, 1, 0).reshape(k * w.shape[1], -1), sd[f"{n}.bias"]))
-        lin = {n: (sd[f"{n}.weight"].T.astype(f64), sd[f"{n}.bias"].astype(f64)) for n in _LAYERS[3:]}
+        lin = {n: (sd[f"{n}.weight"].T.astype(f64), sd[f"{n}.bias"].astype(f64)) for n in _LINEAR}
         self._avg = np.full(L, 1.0 / L, dtype=np.float32)
         # dynamics and goal: one block-diagonal product, (x - mean) / std folded into it
         (wd, bd), (wg, bg) = lin["dyn"], lin["goal"]

@@ -91,10 +91,10 @@ def family_solve_runtime(split, shards):
     study's on its first eval_count instances only)."""
 
     def runtime(wildcards, attempt):
-        n = _per_shard(split, shards)
-        s = _startup(any(k in ("MPC", "DMP") for k in _registry_kinds()))
-        for p in REGISTRY:
-            k, first = planner_kind(SimpleNamespace(planner=p)), REGISTRY[p].eval_count
+        n, kinds = _per_shard(split, shards), _registry_kinds()
+        s = _startup(any(k in ("MPC", "DMP") for k in kinds))
+        for k, conf in zip(kinds, REGISTRY.values()):
+            first = conf.eval_count
             m = n if first is None else min(n, math.ceil(first / max(int(shards), 1)))
             s += m * SOLVE_S[k] * _factor(wildcards.family) + (timeouts_s(m) if k != "NN" else 0)
         return runtime_min(s, attempt)
