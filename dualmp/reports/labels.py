@@ -20,6 +20,7 @@ import numpy as np
 _DIRECTIONS = ((1, 0), (1, 1), (1, -1), (-1, 0), (-1, 1), (-1, -1), (0, 1), (0, -1))
 _RADII_PT = (3, 8, 14, 21, 29, 38, 48, 60, 74, 90, 108, 128)
 _LEADER_PT = 8  # a label farther from its point than this gets a leader line
+OVERLAP_COST = 10  # a box overlap against a leader line crossing a label (1) in a candidate's cost
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,8 @@ def place(anchors: np.ndarray, sizes: np.ndarray, frame: tuple[float, float, flo
     neither each other, nor the markers (squares of side ``marker`` around every anchor), nor
     ``obstacles`` (M, 4: x0, y0, x1, y1; e.g. error bars), nor the leader lines of the labels
     placed before, and with a leader line that crosses no label.  Greedy, in the given order;
-    a label with no free candidate takes its least-overlapping one."""
+    a label with no free candidate takes its cheapest one: box overlaps first, then leader
+    crossings."""
     anchors, sizes = np.asarray(anchors, float), np.asarray(sizes, float)
     h = marker / 2
     markers = np.column_stack([anchors - h, anchors + h])
@@ -90,7 +92,10 @@ def place(anchors: np.ndarray, sizes: np.ndarray, frame: tuple[float, float, flo
                 box = np.array([x0 - pad, y0 - pad, x0 + w + pad, y0 + ht + pad])
                 outside = box[0] < frame[0] or box[1] < frame[1] or box[2] > frame[2] or box[3] > frame[3]
                 end = _leader(anchor, box)
-                cost = (int(_overlaps(box, placed).sum()) + int(_overlaps(box, markers).sum()) + 100 * outside
+                # a box on a label or a marker costs more than a leader line across one: a point
+                # boxed in by its neighbours' labels gets a crossing leader, never hidden text
+                cost = (OVERLAP_COST * (int(_overlaps(box, placed).sum()) + int(_overlaps(box, markers).sum()))
+                        + 100 * OVERLAP_COST * outside
                         + _crosses(anchor, end, placed) + sum(_crosses(a, b, box[None]) for a, b in leaders))
                 if cost < best_cost:
                     best, best_cost = (x0, y0, box), cost
